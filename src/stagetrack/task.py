@@ -1,0 +1,139 @@
+"""Tasks: an action vocabulary and a linear step sequence, built in or read from YAML/JSON.
+
+A task's actions carry the dataset's own class ids (HA4M label ids, IKEA ASM class ids); inside
+stagetrack an action is referred to by its *index* in the task's vocabulary (0 = null), so that
+observations are small integers or probability vectors of length ``n_actions``.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from stagetrack.errors import DataError
+
+NULL = 0
+
+
+class Task(BaseModel):
+    """A named, linear assembly: actions (dataset id -> name, 0 = null) and the step sequence."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str = Field(pattern=r"^[a-z0-9_]+$")
+    title: str = ""
+    dataset: str = "custom"
+    dataset_task: str = ""
+    fps: float = Field(default=30.0, gt=0)
+    actions: dict[int, str]
+    steps: list[int] = Field(min_length=3)
+
+    @field_validator("actions")
+    @classmethod
+    def _null_action_first(cls, actions: dict[int, str]) -> dict[int, str]:
+        if NULL not in actions:
+            raise ValueError("must contain the null action with id 0")
+        if len(set(actions.values())) != len(actions):
+            raise ValueError("action names must be unique")
+        return dict(sorted(actions.items()))
+
+    @model_validator(mode="after")
+    def _steps_use_known_actions(self) -> Task:
+        unknown = sorted(set(self.steps) - set(self.actions))
+        if unknown:
+            raise ValueError(f"steps use action ids {unknown} that are not in 'actions'")
+        if self.steps[0] != NULL or self.steps[-1] != NULL:
+            raise ValueError("steps must begin and end with the null action 0")
+        if NULL in self.steps[1:-1]:
+            raise ValueError("only the first and last steps may be null")
+        return self
+
+    @cached_property
+    def action_ids(self) -> tuple[int, ...]:
+        """Dataset ids of the task's actions, null first; position = action index."""
+        return tuple(self.actions)
+
+    @cached_property
+    def action_names(self) -> tuple[str, ...]:
+        """Names of the task's actions by action index."""
+        return tuple(self.actions.values())
+
+    @property
+    def n_actions(self) -> int:
+        """Size of the action vocabulary, null included."""
+        return len(self.actions)
+
+    @property
+    def n_steps(self) -> int:
+        """Number of steps, the null steps before and after included."""
+        return len(self.steps)
+
+    @cached_property
+    def step_actions(self) -> np.ndarray:
+        """Action index of every step."""
+        index = {action_id: i for i, action_id in enumerate(self.action_ids)}
+        return np.array([index[a] for a in self.steps], dtype=np.int64)
+
+    def action_index(self, dataset_ids: np.ndarray) -> np.ndarray:
+        """Map dataset class ids to action indices; ids outside the task become null (0)."""
+        lookup = np.zeros(max(max(self.action_ids), int(np.max(dataset_ids, initial=0))) + 1, np.int64)
+        lookup[list(self.action_ids)] = np.arange(self.n_actions)
+        return lookup[np.asarray(dataset_ids, dtype=np.int64)]
+
+    def step_name(self, step: int) -> str:
+        """Readable name of a step: its index and action."""
+        return f"{step}: {self.action_names[self.step_actions[step]]}"
+
+
+def builtin_task_names() -> list[str]:
+    """Names of the tasks that ship with stagetrack."""
+    folder = resources.files("stagetrack") / "builtin"
+    return sorted(p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def load_task(name_or_path: str | Path) -> Task:
+    """A built-in task by name, or a task from a YAML or JSON file."""
+    path = Path(name_or_path)
+    if path.suffix in {".yaml", ".yml", ".json"}:
+        return _task_from_file(path)
+    if str(name_or_path) in builtin_task_names():
+        with resources.as_file(resources.files("stagetrack") / "builtin" / f"{name_or_path}.yaml") as p:
+            return _task_from_file(p)
+    raise DataError(
+        f"unknown task {str(name_or_path)!r}: expected one of {', '.join(builtin_task_names())} "
+        "or a path to a .yaml/.json task file"
+    )
+
+
+def builtin_tasks(dataset: str | None = None) -> list[Task]:
+    """All built-in tasks, optionally only those of one dataset."""
+    tasks = [load_task(name) for name in builtin_task_names()]
+    return [t for t in tasks if dataset is None or t.dataset == dataset]
+
+
+def _task_from_file(path: Path) -> Task:
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise DataError(f"{path}: cannot read task file ({error.strerror})") from error
+    try:
+        raw = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as error:
+        raise DataError(f"{path}: not valid {path.suffix.lstrip('.').upper()}: {error}") from error
+    try:
+        return Task.model_validate(raw)
+    except ValidationError as error:
+        raise DataError(f"{path}: invalid task: {describe_validation_error(error)}") from error
+
+
+def describe_validation_error(error: ValidationError) -> str:
+    """One line per problem, each naming the field: 'steps.3: ...'."""
+    return "; ".join(
+        f"{'.'.join(str(p) for p in e['loc']) or '(top level)'}: {e['msg']}" for e in error.errors()
+    )
