@@ -14,6 +14,8 @@ TRACKERS: dict[str, str] = {
     "baseline-prob": "stagetrack.trackers.baseline:BaselineProb",
     "hmm": "stagetrack.trackers.hmm:HMMFilter",
     "hmm-viterbi": "stagetrack.trackers.hmm:HMMViterbi",
+    "task-lstm": "stagetrack.trackers.task_lstm:TaskLSTM",
+    "action-lstm": "stagetrack.trackers.action_lstm:ActionLSTM",
 }
 
 
