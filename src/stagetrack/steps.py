@@ -21,6 +21,9 @@ EXTRA_COST = 1.0
 # A hair dearer than an extra run: when the two explain a trial equally well, assume the worker
 # did something extra rather than leaving a step out.
 SKIP_COST = 1.0 + 1e-6
+# Among equally good alignments, an earlier extra run costs a trifle more, so that a step begins
+# with the first run of its action (the worker who picks a leg up twice started at the first).
+EARLIER_EXTRA_COST = 1e-9
 
 
 @dataclass(frozen=True)
@@ -78,9 +81,12 @@ def align(task: Task, actions: np.ndarray) -> Alignment:
             if j < n_core:
                 _relax(cost, parent, (r, j + 1), here + SKIP_COST, (r, j, "skip"))
             if r < n_runs:
-                _relax(cost, parent, (r + 1, j), here + EXTRA_COST, (r, j, "extra"))
+                extra = EXTRA_COST + EARLIER_EXTRA_COST * (n_runs - r)
+                _relax(cost, parent, (r + 1, j), here + extra, (r, j, "extra"))
                 k = j
-                while k < n_core and core[k] == runs[r].action:
+                # A run can cover no more equal steps than it has frames, so each gets at least one.
+                longest = j + runs[r].end - runs[r].start
+                while k < min(n_core, longest) and core[k] == runs[r].action:
                     k += 1
                     _relax(cost, parent, (r + 1, k), here, (r, j, "match"))
     return _backtrack(runs, parent, n_runs, n_core)

@@ -1,0 +1,57 @@
+"""Saved neural trackers: a key for the training that made a model, and load-or-train by that key.
+
+A model's key hashes what its training depended on (method, task, training trial names and the
+training hyper-parameters), so a benchmark rerun on the same split reuses the saved model and any
+change of data or parameters trains a new one. This module does not import torch.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from stagetrack.trial import Trial
+
+
+def model_key(method: str, task_name: str, train_names: Sequence[str], params: dict[str, Any]) -> str:
+    """A short hash of what a training depends on; the order of the trial names does not matter."""
+    payload = {"method": method, "task": task_name, "train": sorted(train_names), "params": params}
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def model_path(models_dir: str | Path, method: str, task_name: str, key: str) -> Path:
+    """Where the model with this key is saved."""
+    return Path(models_dir) / f"{method}__{task_name}__{key}.pt"
+
+
+def sidecar_path(checkpoint: str | Path) -> Path:
+    """The JSON description saved next to a checkpoint."""
+    return Path(checkpoint).with_suffix(".json")
+
+
+def load_or_fit(
+    tracker: Any,
+    trials: Sequence[Trial],
+    models_dir: str | Path,
+    *,
+    validation: Sequence[Trial] | None = None,
+    data_dir: str | Path | None = None,
+    split_seed: int | None = None,
+) -> Any:
+    """The saved model trained as ``tracker`` would be on ``trials``, or ``tracker`` trained and saved.
+
+    ``tracker`` is a neural tracker (:class:`stagetrack.nn.tracker.NeuralTracker`); the returned one
+    keeps its inference settings. ``validation``, ``data_dir`` and ``split_seed`` only go into a
+    newly saved model's description.
+    """
+    names = [t.name for t in tracker.training_trials(trials)]
+    key = model_key(tracker.name, tracker.task.name, names, tracker.training_params())
+    path = model_path(models_dir, tracker.name, tracker.task.name, key)
+    if path.exists():
+        return type(tracker).load(path, tracker.fitted, **tracker.inference_settings())
+    tracker.fit(trials, validation=validation)
+    tracker.save(path, data_dir=data_dir, split_seed=split_seed)
+    return tracker

@@ -1,0 +1,131 @@
+"""The paper's fixed HMM: its matrices, the forward filter against hmmlearn, and the Viterbi reference."""
+
+import numpy as np
+import pytest
+
+from stagetrack.durations import FittedTask
+from stagetrack.errors import DataError
+from stagetrack.task import load_task
+from stagetrack.trackers.hmm import HMMFilter, HMMViterbi, transition_matrix
+
+TASK = load_task("ha4m_gear_train")
+FITTED = FittedTask(task=TASK, mean_s=[1.0] * TASK.n_steps, std_s=[0.3] * TASK.n_steps, n_trials=1)
+
+
+def noisy_walk(seed: int, n_frames: int = 120) -> np.ndarray:
+    """Actions of the steps in order, a few frames each, with a fifth of the frames replaced at random."""
+    rng = np.random.default_rng(seed)
+    ideal = np.repeat(TASK.step_actions, rng.integers(2, 12, TASK.n_steps))[:n_frames]
+    return np.where(rng.random(len(ideal)) < 0.2, rng.integers(0, TASK.n_actions, len(ideal)), ideal)
+
+
+def test_transitions_follow_the_paper():
+    transitions = HMMFilter(FITTED).model_.transmat_
+    n = TASK.n_steps
+    np.testing.assert_allclose(transitions.sum(axis=1), 1.0)
+    np.testing.assert_allclose(transitions[0, :4], [0.7, 0.225, 0.075, 0.0])
+    np.testing.assert_allclose(transitions[n - 2, n - 2 :], [0.7, 0.3])
+    assert transitions[n - 1, n - 1] == pytest.approx(1.0)
+    assert np.all(np.tril(transitions, -1) == 0.0)
+
+
+def test_transition_matrix_folds_jumps_past_the_end_into_the_last_step():
+    np.testing.assert_allclose(
+        transition_matrix(3, (0.5, 0.3, 0.2)), [[0.5, 0.3, 0.2], [0.0, 0.5, 0.5], [0.0, 0.0, 1.0]]
+    )
+
+
+def test_emissions_and_start_follow_the_paper():
+    model = HMMFilter(FITTED).model_
+    emissions = model.emissionprob_
+    np.testing.assert_allclose(emissions.sum(axis=1), 1.0)
+    np.testing.assert_allclose(emissions[np.arange(TASK.n_steps), TASK.step_actions], 0.7)
+    other = np.ones_like(emissions, dtype=bool)
+    other[np.arange(TASK.n_steps), TASK.step_actions] = False
+    np.testing.assert_allclose(emissions[other], 0.3 / (TASK.n_actions - 1))
+    np.testing.assert_array_equal(model.startprob_, np.eye(TASK.n_steps)[0])
+
+
+@pytest.mark.parametrize(
+    ("seed", "params"), [(0, {}), (1, {}), (2, {"p_stay": 0.5, "p_next": 0.3, "p_skip": 0.2, "p_match": 0.6})]
+)
+def test_filtered_posterior_equals_hmmlearn_at_every_frame(seed, params):
+    tracker = HMMFilter(FITTED, **params)
+    observations = noisy_walk(seed)
+    X = observations.reshape(-1, 1)
+    for t, observation in enumerate(observations):
+        step = tracker.update(observation)
+        expected = tracker.model_.predict_proba(X[: t + 1])[-1]
+        np.testing.assert_allclose(tracker.posterior_, expected, atol=1e-8)
+        assert step == int(np.argmax(expected))
+
+
+def test_one_hot_soft_observations_equal_hard_ones():
+    observations = noisy_walk(3)
+    hard_steps = HMMFilter(FITTED).predict(observations)
+    soft_tracker = HMMFilter(FITTED)
+    soft_steps = soft_tracker.predict(np.eye(TASK.n_actions)[observations])
+    np.testing.assert_array_equal(soft_steps, hard_steps)
+    assert hard_steps[-1] > hard_steps[0]
+
+
+def test_an_uninformative_soft_observation_only_propagates_the_belief():
+    tracker = HMMFilter(FITTED)
+    uniform = np.full(TASK.n_actions, 1.0 / TASK.n_actions)
+    for _ in range(4):
+        tracker.update(uniform)
+    transitions = tracker.model_.transmat_
+    np.testing.assert_allclose(tracker.posterior_, tracker.model_.startprob_ @ np.linalg.matrix_power(transitions, 3))
+
+
+def test_a_soft_observation_weighs_the_emission_likelihoods():
+    tracker = HMMFilter(FITTED)
+    soft = np.zeros(TASK.n_actions)
+    soft[[0, 1]] = 0.5
+    tracker.update(soft)
+    tracker.update(soft)
+    emissions, transitions = tracker.model_.emissionprob_, tracker.model_.transmat_
+    likelihood = 0.5 * emissions[:, 0] + 0.5 * emissions[:, 1]
+    expected = (tracker.model_.startprob_ * likelihood) @ transitions * likelihood
+    np.testing.assert_allclose(tracker.posterior_, expected / expected.sum())
+
+
+def test_a_soft_observation_without_mass_is_rejected():
+    with pytest.raises(DataError, match="no probability mass"):
+        HMMFilter(FITTED).update(np.zeros(TASK.n_actions))
+
+
+def test_reset_restores_the_start_distribution():
+    tracker = HMMFilter(FITTED)
+    tracker.predict(noisy_walk(4))
+    tracker.reset()
+    np.testing.assert_array_equal(tracker.posterior_, tracker.model_.startprob_)
+    assert tracker.n_frames_ == 0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_viterbi_equals_hmmlearn_decode(seed):
+    tracker = HMMViterbi(FITTED)
+    observations = noisy_walk(seed)
+    _, expected = tracker.model_.decode(observations.reshape(-1, 1), algorithm="viterbi")
+    steps = tracker.predict(observations)
+    np.testing.assert_array_equal(steps, expected)
+    # The left-to-right chain moves forward by at most two steps a frame.
+    assert set(np.diff(steps)) <= {0, 1, 2}
+    np.testing.assert_array_equal(tracker.predict(np.eye(TASK.n_actions)[observations]), steps)
+
+
+def test_viterbi_is_offline_only():
+    tracker = HMMViterbi(FITTED)
+    assert not tracker.online
+    with pytest.raises(TypeError, match="offline reference decoder"):
+        tracker.update(0)
+
+
+@pytest.mark.parametrize(
+    "params",
+    [{"p_stay": 0.8}, {"p_stay": 1.2, "p_next": -0.2, "p_skip": 0.0}, {"p_match": 1.0}, {"p_match": 0.0}],
+)
+def test_invalid_probabilities_are_rejected(params):
+    with pytest.raises(DataError, match="p_"):
+        HMMFilter(FITTED, **params)

@@ -1,0 +1,68 @@
+"""Tasks: the built-in definitions of the paper's Table I and validation of user task files."""
+
+import json
+
+import numpy as np
+import pytest
+
+from stagetrack.errors import DataError
+from stagetrack.task import builtin_task_names, load_task
+
+TABLE_I = {
+    "ha4m_gear_train": (19, 13, [0, 1, 2, 2, 2, 3, 3, 3, 4, 5, 6, 7, 8, 9, 10, 11, 11, 12, 0]),
+    "lack_coffee_table": (13, 6, [0, 21, 31, 21, 31, 21, 31, 21, 31, 7, 23, 5, 0]),
+    "lack_side_table": (11, 4, [0, 21, 31, 21, 31, 21, 31, 21, 31, 7, 0]),
+    "lack_tv_bench": (13, 6, [0, 21, 31, 21, 31, 21, 31, 21, 31, 7, 23, 5, 0]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(TABLE_I))
+def test_builtin_tasks_match_the_paper(name):
+    task = load_task(name)
+    n_steps, n_actions, steps = TABLE_I[name]
+    assert (task.n_steps, task.n_actions, task.steps) == (n_steps, n_actions, steps)
+    assert task.action_names[0] in {"N/A", "NA"}
+    assert [task.action_ids[i] for i in task.step_actions] == steps
+
+
+def test_builtin_names():
+    assert builtin_task_names() == sorted(TABLE_I)
+
+
+def test_dataset_ids_outside_the_task_map_to_null():
+    task = load_task("lack_side_table")
+    assert task.action_index(np.array([0, 7, 21, 31, 5, 17])).tolist() == [0, 1, 2, 3, 0, 0]
+
+
+def test_user_task_from_yaml(tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text("name: bolt_plate\nfps: 15\nactions: {0: idle, 4: pick bolt, 9: drive bolt}\nsteps: [0, 4, 9, 4, 9, 0]\n")
+    task = load_task(path)
+    assert task.n_steps == 6 and task.step_actions.tolist() == [0, 1, 2, 1, 2, 0] and task.fps == 15
+
+
+@pytest.mark.parametrize(
+    "content, field",
+    [
+        ({"name": "x", "actions": {"1": "a"}, "steps": [0, 1, 0]}, "actions"),
+        ({"name": "x", "actions": {"0": "n", "1": "a"}, "steps": [0, 2, 0]}, "not in 'actions'"),
+        ({"name": "x", "actions": {"0": "n", "1": "a"}, "steps": [1, 1, 0]}, "begin and end"),
+        ({"name": "X Y", "actions": {"0": "n", "1": "a"}, "steps": [0, 1, 0]}, "name"),
+        ({"name": "x", "actions": {"0": "n", "1": "a"}}, "steps"),
+    ],
+)
+def test_invalid_task_files_name_the_file_and_the_field(tmp_path, content, field):
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(content))
+    with pytest.raises(DataError) as error:
+        load_task(path)
+    assert "bad.json" in str(error.value) and field in str(error.value)
+
+
+def test_malformed_yaml_and_unknown_task(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("name: [unclosed\n")
+    with pytest.raises(DataError, match="broken.yaml: not valid YAML"):
+        load_task(path)
+    with pytest.raises(DataError, match="unknown task 'kallax'"):
+        load_task("kallax")

@@ -1,0 +1,112 @@
+"""Every registered online tracker keeps the protocol: causal, in range, restorable, batch = online."""
+
+import json
+
+import numpy as np
+import pytest
+
+from stagetrack.durations import fit_durations
+from stagetrack.observations import add_noise
+from stagetrack.task import Task
+from stagetrack.trackers import TRACKERS, make_tracker, tracker_class
+from stagetrack.trial import make_trial
+
+# Action ids equal action indices here; action 2 repeats, as HA4M's do.
+TASK = Task(name="toy", actions={0: "null", 1: "a", 2: "b", 3: "c"}, steps=[0, 1, 2, 2, 3, 1, 0], fps=10)
+
+
+def scripted_actions(rng: np.random.Generator) -> np.ndarray:
+    """One run per core step, 8-20 frames each, with null gaps of 0-4 frames and null at both ends."""
+    parts = [np.zeros(rng.integers(3, 8), np.int64)]
+    for action in TASK.step_actions[1:-1]:
+        parts += [np.full(rng.integers(8, 20), action), np.zeros(rng.integers(0, 4), np.int64)]
+    parts.append(np.zeros(rng.integers(3, 8), np.int64))
+    return np.concatenate(parts)
+
+
+RNG = np.random.default_rng(0)
+TRIALS = [make_trial(TASK, f"toy-{i}", scripted_actions(RNG), fps=TASK.fps) for i in range(6)]
+FITTED = fit_durations(TASK, TRIALS[:4])
+TEST_TRIAL = TRIALS[4]
+OBSERVATIONS = add_noise(TEST_TRIAL.ideal_actions, TASK.n_actions, 0.1, np.random.default_rng(1))
+
+
+def online_tracker(name: str):
+    """A fitted tracker of method ``name``, or a skip when it is offline or its module cannot load here."""
+    module = TRACKERS[name].split(":")[0]
+    try:
+        cls = tracker_class(name)
+    except ModuleNotFoundError as error:
+        if error.name == "torch":
+            pytest.importorskip("torch")
+        if error.name == module:
+            pytest.skip(f"{module} is not written yet")
+        raise
+    if not cls.online:
+        pytest.skip(f"{name} is an offline reference decoder")
+    return make_tracker(name, FITTED).fit(TRIALS[:4])
+
+
+@pytest.fixture(params=sorted(TRACKERS))
+def tracker(request):
+    return online_tracker(request.param)
+
+
+def run(tracker, observations) -> np.ndarray:
+    tracker.reset()
+    return np.array([tracker.update(o) for o in observations])
+
+
+def test_outputs_are_steps_of_the_task(tracker):
+    steps = run(tracker, OBSERVATIONS)
+    assert steps.dtype.kind == "i"
+    assert steps.min() >= 0 and steps.max() < TASK.n_steps
+
+
+def test_outputs_do_not_depend_on_later_frames(tracker):
+    cut = len(OBSERVATIONS) // 2
+    changed = OBSERVATIONS.copy()
+    changed[cut:] = np.random.default_rng(2).integers(0, TASK.n_actions, len(OBSERVATIONS) - cut)
+    original, altered = run(tracker, OBSERVATIONS), run(tracker, changed)
+    np.testing.assert_array_equal(altered[:cut], original[:cut])
+
+
+@pytest.mark.parametrize("cut", [5, 23, 41, 67, 90])
+def test_state_survives_json_and_a_new_tracker(tracker, cut):
+    uninterrupted = run(tracker, OBSERVATIONS)
+    run(tracker, OBSERVATIONS[:cut])
+    snapshot = json.loads(json.dumps(tracker.get_state()))
+    # Wander off, so that restoring has something to undo.
+    run(tracker, np.random.default_rng(cut).integers(0, TASK.n_actions, cut + 1))
+    tracker.set_state(snapshot)
+    resumed = [tracker.update(o) for o in OBSERVATIONS[cut:]]
+    np.testing.assert_array_equal(resumed, uninterrupted[cut:])
+
+    fresh = make_tracker(tracker.name, FITTED).fit(TRIALS[:4])
+    fresh.set_state(snapshot)
+    np.testing.assert_array_equal([fresh.update(o) for o in OBSERVATIONS[cut:]], uninterrupted[cut:])
+
+
+def test_set_state_names_missing_fields(tracker):
+    if not tracker.state_fields:
+        pytest.skip(f"{tracker.name} keeps no per-trial state")
+    with pytest.raises(ValueError, match="state lacks"):
+        tracker.set_state({})
+
+
+def test_one_hot_soft_input_equals_hard_input(tracker):
+    one_hot = np.eye(TASK.n_actions)[OBSERVATIONS]
+    np.testing.assert_array_equal(run(tracker, one_hot), run(tracker, OBSERVATIONS))
+
+
+def test_predict_equals_updates_after_reset(tracker):
+    run(tracker, OBSERVATIONS[::-1])
+    online = run(tracker, OBSERVATIONS)
+    tracker.update(3)  # predict must start from a reset, not from where the tracker stands
+    np.testing.assert_array_equal(tracker.predict(OBSERVATIONS), online)
+
+
+def test_trackers_follow_a_clean_trial_to_its_end(tracker):
+    steps = run(tracker, TEST_TRIAL.ideal_actions)
+    assert steps[-1] >= TASK.n_steps - 2
+    assert np.mean(steps == TEST_TRIAL.steps) > 0.5
