@@ -26,6 +26,8 @@ from stagetrack.trial import Trial, make_trial
 
 NOISE_LEVEL = 0.1
 N_TRAINING_TRIALS = 5
+# Speed does not depend on how well a network learned: one epoch is enough to time it.
+FIT_PARAMS = {"task-lstm": {"epochs": 1}, "action-lstm": {"epochs": 1}}
 
 
 def walk_trial(task: Task, name: str, rng: np.random.Generator) -> Trial:
@@ -87,7 +89,7 @@ def main(argv: list[str] | None = None) -> None:
     rows, notes = [], []
     for method in args.methods:
         try:
-            tracker = make_tracker(method, fitted).fit(trials)
+            tracker = make_tracker(method, fitted, **FIT_PARAMS.get(method, {})).fit(trials)
         except ImportError as error:
             notes.append(f"{method}: skipped, cannot import ({error})")
             continue

@@ -4,7 +4,7 @@ import time
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stagetrack.metrics import (
@@ -141,7 +141,8 @@ def test_edit_score_agrees_with_the_textbook_recursion(truth, predicted):
     n = min(len(truth), len(predicted))
     truth, predicted = np.array(truth[:n]), np.array(predicted[:n])
     true_runs, predicted_runs = list(segments(truth)[0]), list(segments(predicted)[0])
-    expected = 100 * (1 - _edit_distance(true_runs, predicted_runs) / max(len(true_runs), len(predicted_runs)))
+    longer = max(len(true_runs), len(predicted_runs))
+    expected = 100 * (1 - _edit_distance(true_runs, predicted_runs) / longer)
     assert edit_score(truth, predicted) == pytest.approx(expected)
 
 
@@ -157,3 +158,13 @@ def test_a_long_noisy_trial_is_scored_in_milliseconds():
         timings.append(time.perf_counter() - start)
     # Typically ~4 ms; the bound leaves room for a busy machine.
     assert np.median(timings) < 0.05
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 6), st.integers(0, 6)), min_size=1, max_size=60))
+def test_macro_f1_and_confusion_equal_scikit_learn(pairs):
+    from sklearn.metrics import confusion_matrix, f1_score
+
+    y_true, y_pred = np.array(pairs).T
+    assert macro_f1(y_true, y_pred) == pytest.approx(100 * f1_score(y_true, y_pred, average="macro", zero_division=0))
+    assert np.array_equal(confusion(y_true, y_pred, 7), confusion_matrix(y_true, y_pred, labels=range(7)))

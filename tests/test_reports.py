@@ -119,13 +119,18 @@ def test_ikea_and_average_columns_need_two_tasks(per_trial):
     assert [c for c in alone.columns if c.endswith(" Acc")] == ["Lack Side Table Acc"]
 
 
+def _cells(markdown_line: str) -> list[str]:
+    return [cell.strip() for cell in markdown_line.strip("|").split("|")]
+
+
 def test_paper_table_bolds_the_best_online_method_and_labels_offline_ones(per_trial):
     table = paper_table(summarise(per_trial[per_trial["split_seed"] == 0]))
     lines = table.splitlines()
     assert "HA4M Gear Train Acc" in lines[0] and "Lack TV Bench F1" in lines[0]
     assert "IKEA ASM Acc" in lines[0] and "Average F1" in lines[0]
     # The condition is printed once per block, like the paper's multirow; methods in the same order.
-    assert [line.split(" | ")[:2] for line in lines[2:5]] == [["| 0.0", "baseline"], ["", "hmm"], ["", "hmm-viterbi (offline)"]]
+    first_block = [_cells(line)[:2] for line in lines[2:5]]
+    assert first_block == [["0.0", "baseline"], ["", "hmm"], ["", "hmm-viterbi (offline)"]]
     assert sum(line.startswith("| 0.3 |") for line in lines) == 1
     hmm = [line for line in lines if "| hmm |" in line]
     assert len(hmm) == 3 and all(line.endswith("| **60.0** | **63.3** | **63.3** |") for line in hmm)
@@ -172,7 +177,8 @@ def test_confusion_plot(tmp_path):
     task = load_task("lack_side_table")
     truth = np.repeat(np.arange(task.n_steps), 20)
     lagging = np.maximum(truth - (np.arange(len(truth)) % 20 < 5), 0)
-    matrices = {"baseline": confusion(truth, lagging, task.n_steps), "hmm": confusion(truth, truth, task.n_steps)}
+    matrices = {method: confusion(truth, predicted, task.n_steps) for method, predicted in
+                [("baseline", lagging), ("hmm", truth)]}
     assert _is_png(plot_confusions(matrices, task, "Lack Side Table, input 0.0", tmp_path / "c" / "m.png"))
     with pytest.raises(ValueError, match="shape"):
         plot_confusions({"hmm": np.eye(3)}, task, "wrong size", tmp_path / "bad.png")
@@ -185,7 +191,7 @@ def test_example_trial_plot_takes_hard_and_soft_input(tmp_path):
     soft = np.eye(task.n_actions)[hard] * 0.6 + 0.1
     predictions = {"baseline": np.maximum(truth - 1, 0), "hmm": truth}
     for name, observations in (("hard", hard), ("soft", soft)):
-        path = plot_example_trial(task, truth, predictions, observations, 25.0, name, tmp_path / f"{name}.png")
-        assert _is_png(path)
+        path = tmp_path / f"{name}.png"
+        assert _is_png(plot_example_trial(task, truth, predictions, observations, 25.0, name, path))
     with pytest.raises(ValueError, match="frames"):
         plot_example_trial(task, truth, {"hmm": truth[:-1]}, hard, 25.0, "short", tmp_path / "short.png")

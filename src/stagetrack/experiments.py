@@ -108,7 +108,12 @@ def _with_recognizer_outputs(
 def _conditions(config: BenchConfig) -> tuple[Condition, ...]:
     if config.kind == "har":
         return (Condition(config.predictions),)
-    return tuple(Condition(f"{p:g}", p, seed) for p in config.noise for seed in range(config.seeds))
+    return tuple(Condition(noise_label(p), p, seed) for p in config.noise for seed in range(config.seeds))
+
+
+def noise_label(level: float) -> str:
+    """A noise level as the paper prints it ("0.0", "0.3"), with more digits only where needed."""
+    return f"{level:.1f}" if float(f"{level:.1f}") == level else f"{level:g}"
 
 
 def fit_trackers(config: BenchConfig, train: Sequence[Trial], task_trials: dict[str, list[Trial]]) -> dict:

@@ -13,7 +13,6 @@ class to leave out of the segment metrics.
 from __future__ import annotations
 
 import numpy as np
-from sklearn.metrics import confusion_matrix, f1_score
 
 SEGMENT_OVERLAPS = {"f1_10": 0.10, "f1_25": 0.25, "f1_50": 0.50}
 
@@ -32,7 +31,18 @@ def macro_f1(y_true: np.ndarray, y_pred: np.ndarray) -> float:
     while a step predicted but never true scores 0 (``zero_division=0``) and so costs what it should.
     """
     y_true, y_pred = _pair(y_true, y_pred)
-    return 100.0 * float(f1_score(y_true, y_pred, average="macro", zero_division=0))
+    return f1_from_confusion(confusion(y_true, y_pred, int(max(y_true.max(), y_pred.max())) + 1))
+
+
+def f1_from_confusion(matrix: np.ndarray) -> float:
+    """Macro F1 (percent) of a confusion matrix, equal to scikit-learn's ``f1_score`` as above.
+
+    Computed here from the counts because scikit-learn's input checks cost ~10 ms a call, which
+    dominated whole benchmark runs; a test holds the two equal.
+    """
+    true, predicted = matrix.sum(axis=1), matrix.sum(axis=0)
+    present = true + predicted > 0
+    return 100.0 * float(np.mean(2 * np.diag(matrix)[present] / (true + predicted)[present]))
 
 
 def segments(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -119,7 +129,7 @@ def trial_metrics(y_true: np.ndarray, y_pred: np.ndarray, fps: float) -> dict[st
 def confusion(y_true: np.ndarray, y_pred: np.ndarray, n_steps: int) -> np.ndarray:
     """(n_steps, n_steps) frame counts: rows are true steps, columns predicted steps."""
     y_true, y_pred = _pair(y_true, y_pred)
-    return confusion_matrix(y_true, y_pred, labels=np.arange(n_steps))
+    return np.bincount(y_true * n_steps + y_pred, minlength=n_steps * n_steps).reshape(n_steps, n_steps)
 
 
 def _best_matches(y_true: np.ndarray, y_pred: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:

@@ -20,6 +20,8 @@ import platform
 from importlib import metadata
 from pathlib import Path
 
+from joblib import Parallel, delayed
+
 from stagetrack.config import BenchConfig
 from stagetrack.experiments import BenchResult
 from stagetrack.reports import (
@@ -31,6 +33,7 @@ from stagetrack.reports import (
     segment_table,
     summarise,
 )
+from stagetrack.reports.tables import method_label
 
 VERSIONED_PACKAGES = ("stagetrack", "numpy", "scipy", "scikit-learn", "hmmlearn", "pandas", "torch")
 
@@ -67,29 +70,35 @@ def write_run(result: BenchResult, config: BenchConfig, command: str) -> Path:
 
 
 def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> list[str]:
-    figures = []
+    """Draw every figure of the run, in parallel (matplotlib takes ~0.4 s a figure)."""
+    jobs: list[tuple[str, object, tuple]] = []
     if config.kind == "noise":
-        plot_f1_vs_noise(summary, out / "f1_vs_noise.png")
-        figures.append("f1_vs_noise.png")
+        jobs.append(("f1_vs_noise.png", plot_f1_vs_noise, (summary,)))
+    tasks = {e.trial.task.name: e.trial.task for e in result.examples.values()}
+    online = dict(zip(summary["method"], summary["online"]))
     by_panel: dict[tuple[str, str], dict] = {}
     for (task, condition, method), matrix in result.confusions.items():
-        by_panel.setdefault((task, condition), {})[method] = matrix
+        by_panel.setdefault((task, condition), {})[method_label(method, online[method])] = matrix
     for (task, condition), matrices in sorted(by_panel.items()):
-        name = f"confusion/{task}__{condition}.png"
-        plot_confusions(matrices, _task(result, task), f"{task}, input {condition}", out / name)
-        figures.append(name)
-    for (task, condition), example in sorted(result.examples.items()):
-        name = f"examples/{task}__{condition}.png"
-        plot_example_trial(
-            example.trial.task, example.trial.steps, example.predictions, example.observations,
-            example.trial.fps, f"{example.trial.name}, input {condition}", out / name,
-        )
-        figures.append(name)
-    return figures
+        title = f"{tasks[task].title or task}, input {condition}"
+        jobs.append((f"confusion/{task}__{condition}.png", plot_confusions, (matrices, tasks[task], title)))
+    shown = _example_conditions({condition for _, condition in result.examples})
+    for (task, condition), e in sorted(result.examples.items()):
+        if condition not in shown:
+            continue
+        title = f"{e.trial.name}, input {condition}"
+        args = (e.trial.task, e.trial.steps, e.predictions, e.observations, e.trial.fps, title)
+        jobs.append((f"examples/{task}__{condition}.png", plot_example_trial, args))
+    Parallel(n_jobs=config.n_jobs)(delayed(plot)(*args, out / name) for name, plot, args in jobs)
+    return [name for name, _, _ in jobs]
 
 
-def _task(result: BenchResult, name: str):
-    return next(e.trial.task for (task, _), e in result.examples.items() if task == name)
+def _example_conditions(conditions: set[str]) -> set[str]:
+    """The paper's example inputs: noise 0.0 and 0.3 (or the lowest and highest level), or the recognizer."""
+    levels = {c: float(c) for c in conditions if c.replace(".", "", 1).isdigit()}
+    if not levels:
+        return conditions
+    return {min(levels, key=levels.get), "0.3" if "0.3" in levels else max(levels, key=levels.get)}
 
 
 def _report(config: BenchConfig, command: str, notes: list[str], table: str, segments: str, figures: list[str]) -> str:

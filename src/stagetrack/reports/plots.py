@@ -17,7 +17,7 @@ from stagetrack.task import Task
 
 DPI = 110
 # Confusion matrices label every step up to this many, else every other one (or fewer).
-MAX_TICKS = 12
+MAX_TICKS = 15
 
 
 def plot_f1_vs_noise(summary: pd.DataFrame, path: str | Path) -> Path:

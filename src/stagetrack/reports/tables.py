@@ -51,7 +51,7 @@ def paper_table_frame(summary: pd.DataFrame) -> pd.DataFrame:
     """The numbers of :func:`paper_table`: per condition and method, Acc and F1 (and std) per column group.
 
     Column groups are the tasks (by title), then "IKEA ASM" (mean over the IKEA ASM tasks, when
-    there are at least two) and "Average" (mean over all tasks, when there are at least two). A
+    there are at least two; "IKEA-like" for synthetic ones) and "Average" (mean over all tasks, when there are at least two). A
     mean over tasks is missing when one of them lacks the row, so that averages stay comparable;
     it has no std, since the summary does not keep the per-split values it would need.
     """
@@ -61,9 +61,12 @@ def paper_table_frame(summary: pd.DataFrame) -> pd.DataFrame:
     tasks = list(dict.fromkeys(summary["task"]))
     by_task = summary.set_index(["task", "condition", "method"])
     groups = {task_title(t): by_task.loc[t].reindex(index) for t in tasks}
-    ikea = summary.loc[summary["dataset"] == IKEA_ASM, "task"].unique()
+    # Synthetic IKEA-like tasks ("synthetic-ikea_asm") get the same average, under another name.
+    ikea_rows = summary["dataset"].str.endswith(IKEA_ASM)
+    ikea = summary.loc[ikea_rows, "task"].unique()
     if len(ikea) >= 2:
-        groups["IKEA ASM"] = _mean_over_tasks([groups[task_title(t)] for t in ikea])
+        real = bool((summary.loc[ikea_rows, "dataset"] == IKEA_ASM).all())
+        groups["IKEA ASM" if real else "IKEA-like"] = _mean_over_tasks([groups[task_title(t)] for t in ikea])
     if len(tasks) >= 2:
         groups["Average"] = _mean_over_tasks([groups[task_title(t)] for t in tasks])
     table = rows.reset_index(drop=True)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from copy import deepcopy
 from typing import Any, ClassVar, Union
 
 import numpy as np
@@ -75,7 +76,8 @@ class Tracker(ABC):
         for f in self.state_fields:
             current = getattr(self, f, None)
             value = state[f]
-            setattr(self, f, np.asarray(value, dtype=current.dtype) if isinstance(current, np.ndarray) else value)
+            # Copies, so that the tracker never shares mutable state with the caller's snapshot.
+            setattr(self, f, np.array(value, dtype=current.dtype) if isinstance(current, np.ndarray) else deepcopy(value))
 
 
 def _to_plain(value: Any) -> Any:

@@ -60,9 +60,8 @@ class _FixedHMM(Tracker):
         p_match: float = 0.7,
     ) -> None:
         super().__init__(fitted)
-        jumps = {"p_stay": p_stay, "p_next": p_next, "p_skip": p_skip}
-        negative = [name for name, p in jumps.items() if p < 0.0]
-        if negative or not np.isclose(sum(jumps.values()), 1.0):
+        jumps = (p_stay, p_next, p_skip)
+        if min(jumps) < 0.0 or not np.isclose(sum(jumps), 1.0):
             raise DataError(
                 f"{self.name}: parameters p_stay, p_next, p_skip must be non-negative and sum to 1, "
                 f"got {p_stay}, {p_next}, {p_skip}"
