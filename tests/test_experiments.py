@@ -1,0 +1,128 @@
+"""End to end: the benchmarks on the real data of ../shared/data and on synthetic trials."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from stagetrack.cli import app
+from stagetrack.config import load_config
+from stagetrack.experiments import run_benchmark
+
+RULE_AND_HMM = "baseline,baseline-prob,hmm,hmm-viterbi"
+LACK = ["lack_coffee_table", "lack_side_table", "lack_tv_bench"]
+SCORES = ["acc", "f1", "edit", "f1_10", "f1_25", "f1_50", "detected"]
+
+
+def invoke(*args):
+    result = CliRunner().invoke(app, [str(a) for a in args])
+    assert result.exit_code == 0, result.output
+    return result
+
+
+@pytest.fixture(scope="module")
+def noise_run(shared_data, tmp_path_factory):
+    out = tmp_path_factory.mktemp("noise")
+    invoke("bench", "noise", "--data", shared_data / "ikea_asm", "--methods", RULE_AND_HMM,
+           "--noise", "0,0.5", "--seeds", 2, "--split-seeds", 2, "--out", out, "--jobs", 2)
+    return out
+
+
+@pytest.mark.realdata
+def test_noise_run_writes_every_output_on_the_real_lack_trials(noise_run):
+    for name in ["config.json", "per_trial.csv", "results.csv", "table.md", "table.csv", "segments.md",
+                 "report.md", "f1_vs_noise.png"]:
+        assert (noise_run / name).stat().st_size > 0, name
+    for task in LACK:
+        assert (noise_run / "confusion" / f"{task}__0.0.png").exists()
+        assert (noise_run / "examples" / f"{task}__0.5.png").exists()
+    table = (noise_run / "table.md").read_text()
+    assert all(title in table for title in ["Lack Coffee Table", "Lack Side Table", "Lack TV Bench", "IKEA ASM"])
+    assert "hmm-viterbi (offline)" in table and "±" in table
+    meta = json.loads((noise_run / "config.json").read_text())
+    assert meta["config"]["split_seeds"] == 2 and "numpy" in meta["versions"]
+
+
+@pytest.mark.realdata
+def test_noise_results_are_percentages_and_the_baseline_suffers_from_noise(noise_run):
+    results = pd.read_csv(noise_run / "results.csv")
+    assert sorted(results["task"].unique()) == LACK
+    assert set(results["method"]) == set(RULE_AND_HMM.split(","))
+    assert results[SCORES].stack().between(0, 100).all()
+    assert (results["n_splits"] == 2).all() and (results["n_trials"] == 3).all()
+    baseline = results[results["method"] == "baseline"].set_index(["task", "noise"])["f1"]
+    for task in LACK:
+        assert baseline[(task, 0.0)] > baseline[(task, 0.5)]
+    offline = results.set_index("method")["online"]
+    assert not offline["hmm-viterbi"].any() and offline["hmm"].all()
+
+
+@pytest.mark.realdata
+def test_har_run_on_the_real_stgcn_outputs(shared_data, tmp_path):
+    invoke("bench", "har", "--data", shared_data, "--predictions", "stgcn", "--methods", "baseline,hmm",
+           "--out", tmp_path, "--jobs", 1)
+    results = pd.read_csv(tmp_path / "results.csv")
+    # HA4M has no recognizer outputs here: the HAR run covers the IKEA ASM tasks only.
+    assert sorted(results["task"].unique()) == LACK
+    assert (results["condition"] == "stgcn").all() and results["noise"].isna().all()
+    assert results[SCORES].stack().between(0, 100).all()
+    assert "left out of the HAR run" in (tmp_path / "report.md").read_text()
+
+
+def test_synthetic_default_runs_and_is_reproducible(tmp_path):
+    options = dict(methods=["baseline", "hmm"], noise=[0.0, 0.3], seeds=1, synthetic_trials=6, n_jobs=1)
+    first = run_benchmark(load_config(None, out=tmp_path / "a", **options), progress=False)
+    second = run_benchmark(load_config(None, out=tmp_path / "b", **options), progress=False)
+    pd.testing.assert_frame_equal(first.per_trial, second.per_trial)
+    assert first.per_trial["dataset"].str.startswith("synthetic-").all()
+    assert set(first.per_trial["task"]) == {"ha4m_gear_train", *LACK}
+    matrix = first.confusions[("lack_side_table", "0.0", "baseline")]
+    side_test_frames = first.per_trial.query("task == 'lack_side_table' and condition == '0.0' and method == 'baseline'")
+    assert matrix.shape == (11, 11) and matrix.sum() > 0 and len(side_test_frames) > 0
+
+
+def test_bad_input_gives_one_clear_line_and_exit_status_2(tmp_path):
+    (tmp_path / "gt_segments.json").write_text("{not json")
+    result = CliRunner().invoke(app, ["bench", "noise", "--data", str(tmp_path), "--out", str(tmp_path / "o")])
+    assert result.exit_code == 2
+    assert "gt_segments.json" in result.output and "Traceback" not in result.output
+    result = CliRunner().invoke(app, ["bench", "noise", "--methods", "baseline,magic", "--out", str(tmp_path)])
+    assert result.exit_code == 2 and "magic" in result.output
+    result = CliRunner().invoke(app, ["bench", "har", "--out", str(tmp_path)])
+    assert result.exit_code == 2 and "recognizer outputs" in result.output
+
+
+@pytest.mark.realdata
+def test_unknown_recognizer_lists_the_available_ones(shared_data, tmp_path):
+    result = CliRunner().invoke(app, ["bench", "har", "--data", str(shared_data), "--predictions", "nope",
+                                      "--methods", "baseline", "--out", str(tmp_path)])
+    assert result.exit_code == 2 and "stgcn" in result.output
+
+
+@pytest.mark.realdata
+def test_data_inspect_reports_the_scripted_trials(shared_data):
+    output = invoke("data", "inspect", "--data", shared_data).output
+    assert "7 follow the script exactly" in output and "Kallax" in output
+
+
+def test_tasks_list_and_show_a_user_task(tmp_path):
+    assert "lack_tv_bench" in invoke("tasks", "list").output
+    path = tmp_path / "mine.yaml"
+    path.write_text("name: mine\nactions: {0: idle, 3: screw}\nsteps: [0, 3, 3, 0]\n")
+    assert "step 2: screw" in invoke("tasks", "show", path).output
+    path.write_text("name: mine\nactions: {3: screw}\nsteps: [0, 3, 0]\n")
+    result = CliRunner().invoke(app, ["tasks", "show", str(path)])
+    assert result.exit_code == 2 and "mine.yaml" in result.output and "actions" in result.output
+
+
+def test_a_config_file_sets_options_and_the_command_line_wins(tmp_path):
+    path = tmp_path / "bench.yaml"
+    path.write_text("methods: [baseline]\nnoise: [0.1, 0.2]\nseeds: 2\n")
+    config = load_config(path, seeds=5)
+    assert config.methods == ["baseline"] and config.noise == [0.1, 0.2] and config.seeds == 5
+    path.write_text("noise: [2.0]\n")
+    with pytest.raises(Exception, match="bench.yaml.*noise"):
+        load_config(path)
+    np.testing.assert_equal(load_config(None).noise, [0.0, 0.1, 0.2, 0.3, 0.5])
