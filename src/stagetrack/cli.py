@@ -1,4 +1,4 @@
-"""The ``stagetrack`` command: reproduce the paper, run the benchmarks, inspect data, train models."""
+"""stagetrack: which assembly step a worker is at. Reproduce the paper, run benchmarks, inspect data, train models."""
 
 from __future__ import annotations
 
@@ -25,14 +25,16 @@ console = Console(stderr=True)
 DataOption = Annotated[
     Optional[Path], typer.Option("--data", help="dataset folder (IKEA ASM, HA4M or a parent of both); default: synthetic")
 ]
-SplitOption = Annotated[str, typer.Option("--split", help="random (70:10:20 per task) or file (the dataset's own)")]
-SplitSeedsOption = Annotated[int, typer.Option("--split-seeds", help="repeat the random split with seeds 0..N-1")]
+SplitOption = Annotated[
+    Optional[str], typer.Option("--split", help="random (70:10:20 per task, the default) or file (the dataset's own)")
+]
+SplitSeedsOption = Annotated[Optional[int], typer.Option("--split-seeds", help="repeat the random split with seeds 0..N-1")]
 MethodsOption = Annotated[Optional[str], typer.Option("--methods", help="comma-separated methods; default: all")]
 TasksOption = Annotated[Optional[str], typer.Option("--tasks", help="comma-separated task names; default: all")]
 OutOption = Annotated[Optional[Path], typer.Option("--out", help="run folder to write")]
 ConfigOption = Annotated[Optional[Path], typer.Option("--config", help="YAML file of benchmark options")]
 ModelsOption = Annotated[Optional[Path], typer.Option("--models", help="folder of saved models: load, or train and save")]
-JobsOption = Annotated[int, typer.Option("--jobs", help="parallel worker processes (-1: all cores)")]
+JobsOption = Annotated[Optional[int], typer.Option("--jobs", help="parallel worker processes (default -1: all cores)")]
 
 
 def reports_data_errors(command):
@@ -76,8 +78,8 @@ def _bench(kind: str, config_file: Optional[Path], **options) -> Path:
 @reports_data_errors
 def bench_noise(
     data: DataOption = None,
-    split: SplitOption = "random",
-    split_seeds: SplitSeedsOption = 1,
+    split: SplitOption = None,
+    split_seeds: SplitSeedsOption = None,
     methods: MethodsOption = None,
     tasks: TasksOption = None,
     noise: Annotated[Optional[str], typer.Option("--noise", help="comma-separated noise levels")] = None,
@@ -85,12 +87,12 @@ def bench_noise(
     out: OutOption = None,
     config: ConfigOption = None,
     models: ModelsOption = None,
-    jobs: JobsOption = -1,
+    jobs: JobsOption = None,
 ) -> None:
     """Every tracker on the test trials, fed the ideal input with simulated recognition noise."""
     _bench(
         "noise", config, data=data, split=split, split_seeds=split_seeds, methods=_csv(methods),
-        tasks=_csv(tasks), noise=_csv(noise, float), seeds=seeds, out=out or Path("runs/noise"),
+        tasks=_csv(tasks), noise=_csv(noise, float), seeds=seeds, out=out,
         models_dir=models, n_jobs=jobs,
     )
 
@@ -101,19 +103,19 @@ def bench_har(
     data: DataOption = None,
     predictions: Annotated[str, typer.Option("--predictions", help="recognizer outputs: stgcn, hcn, i3d_rgb_dev3, ...")] = "stgcn",
     soft: Annotated[bool, typer.Option("--soft", help="feed probability vectors (.probs.npz) instead of top-1")] = False,
-    split: SplitOption = "random",
-    split_seeds: SplitSeedsOption = 1,
+    split: SplitOption = None,
+    split_seeds: SplitSeedsOption = None,
     methods: MethodsOption = None,
     tasks: TasksOption = None,
     out: OutOption = None,
     config: ConfigOption = None,
     models: ModelsOption = None,
-    jobs: JobsOption = -1,
+    jobs: JobsOption = None,
 ) -> None:
     """Every tracker on the test trials, fed a real recognizer's per-frame outputs."""
     _bench(
         "har", config, data=data, predictions=predictions, soft=soft, split=split, split_seeds=split_seeds,
-        methods=_csv(methods), tasks=_csv(tasks), out=out or Path(f"runs/har-{predictions}"),
+        methods=_csv(methods), tasks=_csv(tasks), out=out,
         models_dir=models, n_jobs=jobs,
     )
 
@@ -125,7 +127,7 @@ def reproduce(
     out: Annotated[Path, typer.Option("--out", help="folder for both runs")] = Path("runs/reproduce"),
     split_seeds: SplitSeedsOption = 1,
     methods: MethodsOption = None,
-    jobs: JobsOption = -1,
+    jobs: JobsOption = None,
 ) -> None:
     """The paper's experiments: the noise benchmark, and the HAR benchmark where outputs exist."""
     from stagetrack.datasets import find_ikea_folder

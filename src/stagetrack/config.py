@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from stagetrack.errors import DataError
 from stagetrack.splits import SplitKind
@@ -47,7 +47,7 @@ class BenchConfig(BaseModel):
     ha4m_split: str = "split1"
     models_dir: Path | None = None
     n_jobs: int = -1
-    out: Path = Path("runs/latest")
+    out: Path | None = Field(default=None, description="run folder; default runs/noise or runs/har-<predictions>")
 
     @field_validator("methods")
     @classmethod
@@ -56,6 +56,12 @@ class BenchConfig(BaseModel):
         if unknown:
             raise ValueError(f"unknown methods {unknown}; expected some of {list(TRACKERS)}")
         return methods
+
+    @model_validator(mode="after")
+    def _default_out(self) -> BenchConfig:
+        if self.out is None:
+            self.out = Path("runs") / ("noise" if self.kind == "noise" else f"har-{self.predictions}")
+        return self
 
     @field_validator("noise")
     @classmethod
