@@ -9,6 +9,7 @@ from typer.testing import CliRunner
 
 from stagetrack.cli import app
 from stagetrack.config import load_config
+from stagetrack.durations import FittedTask
 from stagetrack.experiments import run_benchmark
 
 RULE_AND_HMM = "baseline,baseline-prob,hmm,hmm-viterbi"
@@ -36,6 +37,7 @@ def test_noise_run_writes_every_output_on_the_real_lack_trials(noise_run):
                  "report.md", "f1_vs_noise.png"]:
         assert (noise_run / name).stat().st_size > 0, name
     for task in LACK:
+        assert FittedTask.load(noise_run / "fitted" / f"{task}__split1.json").task.name == task
         assert (noise_run / "confusion" / f"{task}__0.0.png").exists()
         assert (noise_run / "examples" / f"{task}__0.5.png").exists()
     table = (noise_run / "table.md").read_text()

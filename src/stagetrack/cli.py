@@ -101,8 +101,12 @@ def bench_noise(
 @reports_data_errors
 def bench_har(
     data: DataOption = None,
-    predictions: Annotated[str, typer.Option("--predictions", help="recognizer outputs: stgcn, hcn, i3d_rgb_dev3, ...")] = "stgcn",
-    soft: Annotated[bool, typer.Option("--soft", help="feed probability vectors (.probs.npz) instead of top-1")] = False,
+    predictions: Annotated[
+        Optional[str], typer.Option("--predictions", help="recognizer outputs (default stgcn; hcn, i3d_rgb_dev3, ...)")
+    ] = None,
+    soft: Annotated[
+        Optional[bool], typer.Option("--soft/--top1", help="feed probability vectors (.probs.npz) or top-1 (default)")
+    ] = None,
     split: SplitOption = None,
     split_seeds: SplitSeedsOption = None,
     methods: MethodsOption = None,

@@ -21,7 +21,7 @@ from stagetrack.config import BenchConfig
 from stagetrack.datasets import find_ikea_folder, load_dataset
 from stagetrack.datasets.ikea_asm import load_recognizer
 from stagetrack.datasets.synthetic import synthetic_dataset
-from stagetrack.durations import fit_durations
+from stagetrack.durations import FittedTask, fit_durations
 from stagetrack.errors import DataError
 from stagetrack.metrics import confusion, trial_metrics
 from stagetrack.observations import simulated_input
@@ -56,6 +56,7 @@ class BenchResult:
     confusions: dict[tuple[str, str, str], np.ndarray]
     examples: dict[tuple[str, str], Example]
     notes: list[str]
+    fitted: dict[tuple[int, str], FittedTask] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -84,7 +85,9 @@ def run_benchmark(config: BenchConfig, progress: bool = True) -> BenchResult:
         trials, recognized = _with_recognizer_outputs(config, trials, notes)
     jobs = list(_jobs(config, trials, recognized, notes))
     outputs = _run_parallel(jobs, config.n_jobs, progress)
-    return _collect(outputs, "synthetic" if config.data is None else None, notes)
+    result = _collect(outputs, "synthetic" if config.data is None else None, notes)
+    result.fitted = {(j.split_seed, j.trial.task.name): next(iter(j.trackers.values())).fitted for j in jobs}
+    return result
 
 
 def _with_recognizer_outputs(

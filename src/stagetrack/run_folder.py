@@ -8,6 +8,7 @@ Layout::
     table.md/.csv      accuracy and F1 in the paper's layout
     segments.md        edit score, F1@{10,25,50}, start delay, backward jumps
     report.md          all of the above with the plots
+    fitted/*.json      the step durations fitted on each split's training trials (FittedTask)
     f1_vs_noise.png    (noise runs) F1 against the noise level, per task
     confusion/*.png    pooled confusion matrices, one file per task and condition
     examples/*.png     one test trial per task and condition: true and estimated step over time
@@ -54,6 +55,9 @@ def write_run(result: BenchResult, config: BenchConfig, command: str) -> Path:
     out = config.out
     (out / "confusion").mkdir(parents=True, exist_ok=True)
     (out / "examples").mkdir(exist_ok=True)
+    (out / "fitted").mkdir(exist_ok=True)
+    for (split_seed, task), fitted in result.fitted.items():
+        fitted.save(out / "fitted" / f"{task}__split{split_seed}.json")
     summary = summarise(result.per_trial)
     meta = {"command": command, "config": config.model_dump(mode="json"), "versions": package_versions(),
             "notes": result.notes}
