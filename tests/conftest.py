@@ -13,3 +13,22 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"real data not found at {SHARED_DATA} (expected shared/data beside the repository)")
     return SHARED_DATA
+
+
+@pytest.fixture(scope="session")
+def nn_toy():
+    """A tiny task for the neural trackers (null, a, b; steps 0 a b a 0; 5 fps) and 48 scripted trials.
+
+    Returns ``(task, trials)``; every step lasts 6-15 frames, so a trial has 30-75 frames.
+    """
+    import numpy as np
+
+    from stagetrack.task import Task
+    from stagetrack.trial import make_trial
+
+    task = Task(name="toy_nn", fps=5, actions={0: "null", 1: "a", 2: "b"}, steps=[0, 1, 2, 1, 0])
+    rng = np.random.default_rng(0)
+    def scripted() -> np.ndarray:
+        return np.concatenate([np.full(rng.integers(6, 16), a) for a in task.step_actions])
+
+    return task, [make_trial(task, f"toy-{i}", scripted(), fps=task.fps) for i in range(48)]

@@ -11,6 +11,7 @@ from __future__ import annotations
 import inspect
 import json
 import os
+from abc import abstractmethod
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, ClassVar
@@ -74,6 +75,19 @@ class NeuralTracker(Tracker):
         self.lr = lr
         self.inference = inference
         self.random_state = random_state
+        # One frame's network inputs, filled in place through a numpy view: no conversion per frame.
+        self._x = torch.zeros(self.n_streams, self.n_inputs)
+        self._x_view = self._x.numpy()
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The view and the runner share memory with tensors; pickling would part them, so rebuild them.
+        return {k: v for k, v in self.__dict__.items() if k not in ("_x_view", "_runner")}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._x_view = self._x.numpy()
+        if hasattr(self, "model_"):
+            self._runner = FrameRunner(self.model_)
 
     # -- parameters -------------------------------------------------------------------------------
 
@@ -97,22 +111,36 @@ class NeuralTracker(Tracker):
 
     # -- subclass hooks -----------------------------------------------------------------------------
 
-    n_inputs: int
-    n_outputs: int
-    n_streams: int
+    @property
+    @abstractmethod
+    def n_inputs(self) -> int:
+        """Network inputs per stream and frame."""
 
+    @property
+    @abstractmethod
+    def n_outputs(self) -> int:
+        """Network outputs per stream and frame."""
+
+    @property
+    @abstractmethod
+    def n_streams(self) -> int:
+        """Sequences that the network runs side by side at inference."""
+
+    @abstractmethod
     def training_trials(self, trials: Sequence[Trial]) -> list[Trial]:
         """The trials, among those given to :meth:`fit`, that the network learns from."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _train(self, trials: list[Trial]) -> tuple[RecurrentNet, list[float]]:
-        raise NotImplementedError
+        """A network trained on the selected trials, and its loss per epoch."""
 
+    @abstractmethod
     def _features(self, observation: int | np.ndarray) -> torch.Tensor:
-        raise NotImplementedError
+        """The network inputs ``(n_streams, n_inputs)`` of one frame's checked observation."""
 
+    @abstractmethod
     def _step_from(self, logits: torch.Tensor) -> int:
-        raise NotImplementedError
+        """The step from one frame's outputs ``(n_streams, n_outputs)``; may keep feedback for the next frame."""
 
     # -- fitting ------------------------------------------------------------------------------------
 
@@ -121,7 +149,9 @@ class NeuralTracker(Tracker):
         # A fixed order makes the training depend on the set of trials only.
         selected = sorted(self.training_trials(trials), key=lambda t: (t.task.name, t.name))
         if not selected:
-            raise DataError(f"{self.name}: none of the {len(trials)} training trials is usable for task {self.task.name!r}")
+            raise DataError(
+                f"{self.name}: none of the {len(trials)} training trials is usable for task {self.task.name!r}"
+            )
         net, history = self._train(selected)
         self._install(net, history, [t.name for t in selected], None)
         if validation:
@@ -136,7 +166,9 @@ class NeuralTracker(Tracker):
         accuracy = [np.mean(self.predict(simulated_input(t, self.noise, self.random_state)) == t.steps) for t in own]
         return {"frame_accuracy": float(np.mean(accuracy)), "n_trials": len(own), "noise": self.noise}
 
-    def _install(self, net: RecurrentNet, history: list[float], train_names: list[str], validation: dict | None) -> None:
+    def _install(
+        self, net: RecurrentNet, history: list[float], train_names: list[str], validation: dict | None
+    ) -> None:
         self.model_ = net.eval()
         self.history_ = history
         self.train_names_ = train_names
@@ -179,11 +211,16 @@ class NeuralTracker(Tracker):
         n = self.task.n_actions
         if isinstance(observation, np.ndarray) and observation.ndim == 1:
             if len(observation) != n:
-                raise DataError(f"{self.name}: soft observation has {len(observation)} values, expected {n} (task {self.task.name})")
+                raise DataError(
+                    f"{self.name}: soft observation has {len(observation)} values, "
+                    f"expected {n} (task {self.task.name})"
+                )
             return observation.astype(np.float32, copy=False)
         action = int(observation)
         if not 0 <= action < n:
-            raise DataError(f"{self.name}: observation {action} is not an action index of task {self.task.name} (0..{n - 1})")
+            raise DataError(
+                f"{self.name}: observation {action} is not an action index of task {self.task.name} (0..{n - 1})"
+            )
         return action
 
     # Per-trial state as plain nested lists, for get_state/set_state.
@@ -229,9 +266,8 @@ class NeuralTracker(Tracker):
             "train_names": self.train_names_,
             "validation": self.validation_,
         }
-        description = {
-            key: checkpoint[key] for key in ("method", "task", "n_steps", "n_actions", "train_names", "params", "history")
-        } | {
+        shared = ("method", "task", "n_steps", "n_actions", "train_names", "params", "history")
+        description = {key: checkpoint[key] for key in shared} | {
             "checkpoint": path.name,
             "data_dir": None if data_dir is None else str(data_dir),
             "split_seed": split_seed,
@@ -252,10 +288,13 @@ class NeuralTracker(Tracker):
         checkpoint = _read_checkpoint(Path(path))
         for field, expected in (("format", CHECKPOINT_FORMAT), ("method", cls.name)):
             if checkpoint.get(field) != expected:
-                raise DataError(f"{path}: checkpoint field {field!r} is {checkpoint.get(field)!r}, expected {expected!r}")
+                found = checkpoint.get(field)
+                raise DataError(f"{path}: checkpoint field {field!r} is {found!r}, expected {expected!r}")
         cls._check_compatible(checkpoint, fitted, Path(path))
         tracker = cls(fitted, **(checkpoint["params"] | inference_settings))
-        net = RecurrentNet(tracker.n_inputs, tracker.n_outputs, hidden=tracker.hidden, layers=tracker.layers, fc=tracker.fc)
+        net = RecurrentNet(
+            tracker.n_inputs, tracker.n_outputs, hidden=tracker.hidden, layers=tracker.layers, fc=tracker.fc
+        )
         net.load_state_dict(checkpoint["state_dict"])
         tracker._install(net, checkpoint["history"], checkpoint["train_names"], checkpoint["validation"])
         return tracker

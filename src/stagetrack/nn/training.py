@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import torch
 import torch.nn.functional as F
@@ -40,7 +41,7 @@ def train_network(
     """A new network trained with Adam on the windows, and its mean training loss per epoch.
 
     The initial weights and the order of the batches come from ``seed`` alone; torch's global
-    random state is left as it was.
+    random state is left as it was. Training runs on one thread (see :func:`one_thread`).
     """
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
@@ -49,17 +50,46 @@ def train_network(
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
     history = []
     net.train()
-    for _ in range(epochs):
-        total, frames = 0.0, 0
-        for index in torch.randperm(len(windows), generator=generator).split(batch_size):
-            x, y, mask = windows.batch(index)
-            value = loss(net(x), y, mask)
-            optimiser.zero_grad()
-            value.backward()
-            optimiser.step()
-            n = int(mask.sum())
-            total += value.item() * n
-            frames += n
-        history.append(total / frames)
+    with one_thread():
+        for _ in range(epochs):
+            history.append(_epoch(net, windows, loss, optimiser, batch_size, generator))
     net.eval()
     return net, history
+
+
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """Run torch on one thread, then restore its thread count.
+
+    Networks this small gain little from intra-op threads and lose up to twentyfold when the
+    cores are shared with other work (measured, one 128 x 125-frame batch: 0.14 s on one thread,
+    0.11 s on two idle cores, 2.8 s on two busy ones).
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _epoch(
+    net: RecurrentNet,
+    windows: Windows,
+    loss: Loss,
+    optimiser: torch.optim.Optimizer,
+    batch_size: int,
+    generator: torch.Generator,
+) -> float:
+    """One pass over the windows in a random order; the mean loss per frame."""
+    total, frames = 0.0, 0
+    for index in torch.randperm(len(windows), generator=generator).split(batch_size):
+        x, y, mask = windows.batch(index)
+        value = loss(net(x), y, mask)
+        optimiser.zero_grad()
+        value.backward()
+        optimiser.step()
+        n = int(mask.sum())
+        total += value.item() * n
+        frames += n
+    return total / frames

@@ -48,6 +48,8 @@ class ActionLSTM(NeuralTracker):
 
     Read-out (paper): threshold both outputs at 0.5; the current step is the last instance
     started but not completed, else the one after the last completed (clipped to the last step).
+    Prefer the stream inference: a 5 s window cannot hold which instances have completed, and in
+    window mode the chain runs ahead to the end within a few windows.
 
     Training (paper): every instance of every training trial of every task given to :meth:`fit`,
     each with the durations of its own task fitted on the given trials of that task; ideal input
@@ -91,15 +93,25 @@ class ActionLSTM(NeuralTracker):
             inference=inference,
             random_state=random_state,
         )
-        self.n_inputs = N_INPUTS
-        self.n_outputs = N_OUTPUTS
-        self.n_streams = self.task.n_steps
         # Row a: which instances have action a.
         self._observed_by_action = np.eye(self.task.n_actions, dtype=np.float32)[:, self.task.step_actions]
-        self._x = torch.zeros(self.n_streams, N_INPUTS)
-        self._x_view = self._x.numpy()  # writing here fills the tensor without a conversion per frame
         self._x_view[:, 1:3] = duration_features(fitted)
         self._x_view[0, 3:] = 1.0  # the virtual instance before the first: started and completed
+
+    @property
+    def n_inputs(self) -> int:
+        """Inputs per instance: see :data:`N_INPUTS`."""
+        return N_INPUTS
+
+    @property
+    def n_outputs(self) -> int:
+        """P(started) and P(completed) per instance."""
+        return N_OUTPUTS
+
+    @property
+    def n_streams(self) -> int:
+        """One instance per step of the task."""
+        return self.task.n_steps
 
     def training_trials(self, trials: Sequence[Trial]) -> list[Trial]:
         """All trials, of every task: the network is generic."""

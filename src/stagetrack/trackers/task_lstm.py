@@ -64,11 +64,21 @@ class TaskLSTM(NeuralTracker):
             inference=inference,
             random_state=random_state,
         )
-        self.n_inputs = self.task.n_actions
-        self.n_outputs = self.task.n_steps
-        self.n_streams = 1
-        self._x = torch.zeros(1, self.n_inputs)
-        self._x_view = self._x.numpy()  # writing here fills the tensor without a conversion per frame
+
+    @property
+    def n_inputs(self) -> int:
+        """One input per action of the task."""
+        return self.task.n_actions
+
+    @property
+    def n_outputs(self) -> int:
+        """One logit per step of the task."""
+        return self.task.n_steps
+
+    @property
+    def n_streams(self) -> int:
+        """One sequence: the trial."""
+        return 1
 
     def training_trials(self, trials: Sequence[Trial]) -> list[Trial]:
         """The trials of this tracker's task."""

@@ -1,0 +1,85 @@
+"""The chained action LSTM: its inputs and targets, its read-out, and one network shared by all tasks."""
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.nn
+torch = pytest.importorskip("torch")
+
+from stagetrack.durations import fit_durations  # noqa: E402
+from stagetrack.task import Task  # noqa: E402
+from stagetrack.trackers.action_lstm import (  # noqa: E402
+    ActionLSTM,
+    chain_step,
+    duration_features,
+    initial_outputs,
+    instance_targets,
+    training_sequences,
+)
+from stagetrack.trial import make_trial  # noqa: E402
+
+SMALL = {"hidden": 16, "fc": 16, "window_s": 4.0, "epochs": 20, "lr": 1e-2, "batch_size": 64}
+# The same actions, a longer sequence: the generic network must serve it untrained.
+LONGER = Task(name="toy_longer", fps=5, actions={0: "null", 1: "a", 2: "b"}, steps=[0, 1, 2, 1, 2, 1, 0])
+
+
+def scripted(task: Task, name: str, rng: np.random.Generator):
+    return make_trial(task, name, np.concatenate([np.full(rng.integers(6, 16), a) for a in task.step_actions]), fps=5)
+
+
+@pytest.mark.parametrize(
+    ("started", "completed", "step"),
+    [
+        ([1, 1, 1, 0, 0], [1, 1, 0, 0, 0], 2),  # the last started, not completed
+        ([1, 1, 0, 0, 0], [1, 1, 0, 0, 0], 2),  # none in progress: the one after the last completed
+        ([1, 1, 1, 1, 1], [1, 1, 1, 1, 1], 4),  # all completed: clipped to the last step
+        ([0, 0, 0, 0, 0], [0, 0, 0, 0, 0], 0),
+        ([1, 0, 1, 0, 0], [0, 0, 0, 0, 0], 2),  # out of order: the last one in progress wins
+    ],
+)
+def test_read_out(started, completed, step):
+    assert chain_step(np.array(started, bool), np.array(completed, bool)) == step
+
+
+def test_targets_and_the_teacher_forced_previous_instance_lag_one_frame(nn_toy):
+    task, trials = nn_toy
+    trial = trials[0]
+    inputs, targets = training_sequences(trial, fit_durations(task, trials), trial.ideal_actions)
+    assert inputs.shape == (trial.n_frames, task.n_steps, 5) and targets.shape == (trial.n_frames, task.n_steps, 2)
+    np.testing.assert_array_equal(targets[:, 2, 0], trial.steps >= 2)
+    np.testing.assert_array_equal(targets[:, 2, 1], trial.steps > 2)
+    # Instance i reads instance i - 1's ground truth one frame earlier ...
+    np.testing.assert_array_equal(inputs[1:, 1:, 3:], targets[:-1, :-1])
+    # ... the first instance reads a virtual one, started and completed ...
+    assert (inputs[:, 0, 3:] == 1).all()
+    # ... and before the first frame the trial is in step 0, as at inference.
+    np.testing.assert_array_equal(inputs[0, 1:, 3:], initial_outputs(task.n_steps)[:-1])
+    np.testing.assert_array_equal(inputs[:, :, 0], trial.ideal_actions[:, None] == task.step_actions[None, :])
+
+
+def test_durations_enter_as_log1p_seconds(nn_toy):
+    task, trials = nn_toy
+    fitted = fit_durations(task, trials)
+    seconds = np.stack([fitted.mean_s, fitted.std_s], 1)
+    np.testing.assert_allclose(np.expm1(duration_features(fitted)), seconds, rtol=1e-6)
+    assert instance_targets(np.array([1]), np.arange(-1, 3)).tolist() == [[[1, 1], [1, 1], [1, 0], [0, 0]]]
+
+
+def test_it_learns_a_small_task_and_serves_another_without_retraining(nn_toy):
+    task, trials = nn_toy
+    rng = np.random.default_rng(5)
+    longer = [scripted(LONGER, f"longer-{i}", rng) for i in range(16)]
+    train = trials[:36] + longer[:12]
+    tracker = ActionLSTM(fit_durations(task, trials[:36]), **SMALL).fit(train)
+    assert tracker.model_.lstm.input_size == 5 and tracker.model_.out.out_features == 2
+    assert len(tracker.train_names_) == 48  # the trials of every task
+    accuracy = np.mean([np.mean(tracker.predict(t.ideal_actions) == t.steps) for t in trials[36:]])
+    assert accuracy > 0.9
+
+    # The longer task's tracker gets the network trained above, not a new training.
+    sibling = ActionLSTM(fit_durations(LONGER, longer[:12]), **SMALL).fit(train)
+    for a, b in zip(tracker.model_.parameters(), sibling.model_.parameters()):
+        assert torch.equal(a, b)
+    assert sibling.model_ is not tracker.model_
+    steps = sibling.predict(longer[12].ideal_actions)
+    assert steps.max() < LONGER.n_steps and np.mean(steps == longer[12].steps) > 0.8

@@ -1,0 +1,60 @@
+"""Saved models by key: the key follows what the training depends on; load_or_fit trains once."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.nn
+torch = pytest.importorskip("torch")
+
+from stagetrack.durations import fit_durations  # noqa: E402
+from stagetrack.nn.store import load_or_fit, model_key, model_path, sidecar_path  # noqa: E402
+from stagetrack.trackers import make_tracker  # noqa: E402
+
+TINY = {"hidden": 8, "fc": 8, "epochs": 1, "window_s": 4.0}
+
+
+def test_the_key_ignores_trial_order_and_follows_everything_else():
+    key = model_key("task-lstm", "toy", ["b", "a"], {"epochs": 15})
+    assert key == model_key("task-lstm", "toy", ["a", "b"], {"epochs": 15})
+    assert len(key) == 16
+    others = [
+        model_key("action-lstm", "toy", ["a", "b"], {"epochs": 15}),
+        model_key("task-lstm", "other", ["a", "b"], {"epochs": 15}),
+        model_key("task-lstm", "toy", ["a"], {"epochs": 15}),
+        model_key("task-lstm", "toy", ["a", "b"], {"epochs": 16}),
+    ]
+    assert key not in others and len(set(others)) == 4
+
+
+def test_paths_name_the_method_and_the_task(tmp_path):
+    path = model_path(tmp_path, "task-lstm", "toy", "0123")
+    assert path == tmp_path / "task-lstm__toy__0123.pt"
+    assert sidecar_path(path) == tmp_path / "task-lstm__toy__0123.json"
+
+
+@pytest.mark.parametrize("method", ["task-lstm", "action-lstm"])
+def test_load_or_fit_trains_and_saves_once_then_loads(method, nn_toy, tmp_path, monkeypatch):
+    task, trials = nn_toy
+    train, validation, observations = trials[:6], trials[44:], trials[40].ideal_actions
+    fitted = fit_durations(task, train)
+    first = load_or_fit(make_tracker(method, fitted, **TINY), train, tmp_path, validation=validation, split_seed=2)
+    saved = sorted(tmp_path.glob("*.pt"))
+    assert len(saved) == 1 and saved[0].name.startswith(f"{method}__toy_nn__")
+    description = json.loads(sidecar_path(saved[0]).read_text())
+    assert description["split_seed"] == 2 and description["validation"]["n_trials"] == 4
+
+    def no_training(self, *args, **kwargs):
+        raise AssertionError("load_or_fit trained although a matching model was saved")
+
+    monkeypatch.setattr(type(first), "fit", no_training)
+    again = load_or_fit(make_tracker(method, fitted, inference="window", **TINY), train[::-1], tmp_path)
+    assert again.inference == "window"  # the caller's inference settings, the saved network
+    assert torch.equal(again.model_.out.weight, first.model_.out.weight)
+    again.inference = "stream"
+    np.testing.assert_array_equal(again.predict(observations), first.predict(observations))
+    monkeypatch.undo()
+
+    retrained = load_or_fit(make_tracker(method, fitted, **(TINY | {"epochs": 2})), train, tmp_path)
+    assert len(retrained.history_) == 2 and len(list(tmp_path.glob("*.pt"))) == 2
