@@ -45,7 +45,7 @@ def reports_data_errors(command):
         try:
             return command(*args, **kwargs)
         except DataError as error:
-            console.print(f"[bold red]error:[/bold red] {error}", highlight=False)
+            console.print(f"[bold red]error:[/bold red] {error}", highlight=False, soft_wrap=True)
             raise typer.Exit(2) from error
 
     return wrapper
