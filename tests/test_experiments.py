@@ -128,3 +128,26 @@ def test_a_config_file_sets_options_and_the_command_line_wins(tmp_path):
     with pytest.raises(Exception, match="bench.yaml.*noise"):
         load_config(path)
     np.testing.assert_equal(load_config(None).noise, [0.0, 0.1, 0.2, 0.3, 0.5])
+
+
+@pytest.mark.nn
+def test_train_saves_models_that_the_benchmark_then_loads(tmp_path):
+    pytest.importorskip("torch")
+    models = tmp_path / "models"
+    config = tmp_path / "tiny.yaml"
+    config.write_text("method_params:\n  task-lstm: {hidden: 8, layers: 1, fc: 8, epochs: 1}\nsynthetic_trials: 5\n")
+    output = invoke("train", "--method", "task-lstm", "--config", config, "--tasks", "lack_side_table",
+                    "--out", models).output
+    assert "saved" in output
+    invoke("bench", "noise", "--config", config, "--methods", "task-lstm", "--tasks", "lack_side_table",
+           "--noise", "0", "--seeds", 1, "--models", models, "--out", tmp_path / "run", "--jobs", 1)
+    checkpoints = sorted(models.rglob("*.pt"))
+    assert len(checkpoints) == 1 and checkpoints[0].with_suffix(".json").exists()
+    sidecar = json.loads(checkpoints[0].with_suffix(".json").read_text())
+    assert sidecar["split_seed"] == 0
+    stamp = checkpoints[0].stat().st_mtime_ns
+    invoke("bench", "noise", "--config", config, "--methods", "task-lstm", "--tasks", "lack_side_table",
+           "--noise", "0", "--seeds", 1, "--models", models, "--out", tmp_path / "again", "--jobs", 1)
+    assert checkpoints[0].stat().st_mtime_ns == stamp
+    first = pd.read_csv(tmp_path / "run" / "per_trial.csv")
+    pd.testing.assert_frame_equal(first, pd.read_csv(tmp_path / "again" / "per_trial.csv"))

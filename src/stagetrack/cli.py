@@ -136,7 +136,8 @@ def reproduce(
     """The paper's experiments: the noise benchmark, and the HAR benchmark where outputs exist."""
     from stagetrack.datasets import find_ikea_folder
 
-    common = dict(data=data, split_seeds=split_seeds, methods=_csv(methods), n_jobs=jobs)
+    # One models folder for both runs: the networks trained for the noise run serve the HAR run.
+    common = dict(data=data, split_seeds=split_seeds, methods=_csv(methods), n_jobs=jobs, models_dir=out / "models")
     _bench("noise", None, out=out / "noise", **common)
     if data is not None and find_ikea_folder(data) is not None:
         _bench("har", None, out=out / "har-stgcn", predictions="stgcn", **common)
@@ -203,9 +204,10 @@ def tasks_show(task: Annotated[str, typer.Argument(help="built-in name or a .yam
 def train(
     method: Annotated[str, typer.Option("--method", help="task-lstm or action-lstm")],
     data: DataOption = None,
-    split: SplitOption = "random",
+    split: SplitOption = None,
     seed: Annotated[int, typer.Option("--seed", help="split seed")] = 0,
     tasks: TasksOption = None,
+    config: ConfigOption = None,
     out: Annotated[Path, typer.Option("--out", help="folder of saved models")] = Path("models"),
 ) -> None:
     """Fit a network tracker on the training trials and save checkpoint + JSON sidecar."""
@@ -213,10 +215,9 @@ def train(
     from stagetrack.experiments import fit_trackers, load_trials
     from stagetrack.splits import split_tasks
 
-    config = load_config(None, data=data, split=split, methods=[method], tasks=_csv(tasks), models_dir=out)
-    trials, source = load_trials(config)
-    splits = split_tasks(trials, config.split, seed)
-    fit_trackers(config, [t for s in splits.values() for t in s.train], {n: s.train for n, s in splits.items()})
-    console.print(f"[green]saved[/green] {method} models trained on {source} (split {split}, seed {seed}) in {out}")
-
-
+    settings = load_config(config, data=data, split=split, methods=[method], tasks=_csv(tasks), models_dir=out)
+    trials, source = load_trials(settings)
+    fit_trackers(settings, split_tasks(trials, settings.split, seed), seed)
+    for path in sorted(out.rglob("*.pt")):
+        console.print(f"[green]saved[/green] {path}", highlight=False)
+    console.print(f"{method} trained on {source} (split {settings.split}, seed {seed})", highlight=False)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,7 +25,7 @@ from stagetrack.durations import FittedTask, fit_durations
 from stagetrack.errors import DataError
 from stagetrack.metrics import confusion, trial_metrics
 from stagetrack.observations import simulated_input
-from stagetrack.splits import split_tasks
+from stagetrack.splits import Split, split_tasks
 from stagetrack.trackers import Tracker, make_tracker
 from stagetrack.trial import Trial
 
@@ -119,24 +119,30 @@ def noise_label(level: float) -> str:
     return f"{level:.1f}" if float(f"{level:.1f}") == level else f"{level:g}"
 
 
-def fit_trackers(config: BenchConfig, train: Sequence[Trial], task_trials: dict[str, list[Trial]]) -> dict:
-    """Trackers of every configured method for every task, fitted on training trials only."""
-    fitted_trackers: dict[str, dict[str, Tracker]] = {}
-    for name, task_train in task_trials.items():
-        fitted = fit_durations(task_train[0].task, task_train)
-        fitted_trackers[name] = {}
+def fit_trackers(config: BenchConfig, splits: dict[str, Split], split_seed: int) -> dict[str, dict[str, Tracker]]:
+    """Trackers of every configured method for every task, fitted on the training trials only.
+
+    Each tracker is given the training trials of every task (a generic method learns from all);
+    with ``config.models_dir``, networks are loaded from there, or trained and saved there.
+    """
+    train = [t for split in splits.values() for t in split.train]
+    trackers: dict[str, dict[str, Tracker]] = {}
+    for name, split in splits.items():
+        fitted = fit_durations(split.train[0].task, split.train)
+        trackers[name] = {}
         for method in config.methods:
             tracker = make_tracker(method, fitted, **config.method_params.get(method, {}))
-            fitted_trackers[name][method] = _fit(tracker, train, config)
-    return fitted_trackers
+            if config.models_dir is not None and hasattr(tracker, "save"):
+                from stagetrack.nn.store import load_or_fit
 
-
-def _fit(tracker: Tracker, train: Sequence[Trial], config: BenchConfig) -> Tracker:
-    if config.models_dir is not None and hasattr(tracker, "save"):
-        from stagetrack.nn.store import load_or_fit
-
-        return load_or_fit(tracker, list(train), config.models_dir)
-    return tracker.fit(list(train))
+                tracker = load_or_fit(
+                    tracker, train, config.models_dir, validation=split.validation, data_dir=config.data,
+                    split_seed=split_seed,
+                )
+            else:
+                tracker.fit(train)
+            trackers[name][method] = tracker
+    return trackers
 
 
 def _jobs(
@@ -145,8 +151,7 @@ def _jobs(
     conditions = _conditions(config)
     for split_seed in range(config.split_seeds):
         splits = split_tasks(trials, config.split, split_seed)
-        train = [t for s in splits.values() for t in s.train]
-        trackers = fit_trackers(config, train, {name: s.train for name, s in splits.items()})
+        trackers = fit_trackers(config, splits, split_seed)
         for name, split in splits.items():
             if split_seed == 0:
                 notes.append(f"{name}: {len(split.train)} train, {len(split.validation)} val, {len(split.test)} test")
