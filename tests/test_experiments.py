@@ -70,7 +70,7 @@ def test_har_run_on_the_real_stgcn_outputs(shared_data, tmp_path):
     assert sorted(results["task"].unique()) == LACK
     assert (results["condition"] == "stgcn").all() and results["noise"].isna().all()
     assert results[SCORES].stack().between(0, 100).all()
-    assert "left out of the HAR run" in (tmp_path / "report.md").read_text()
+    assert "left out of the scores" in (tmp_path / "report.md").read_text()
 
 
 def test_synthetic_default_runs_and_is_reproducible(tmp_path):

@@ -82,17 +82,20 @@ def run_benchmark(config: BenchConfig, progress: bool = True) -> BenchResult:
     notes = [f"trials: {len(trials)} from {source}"]
     recognized: dict[str, np.ndarray] = {}
     if config.kind == "har":
-        trials, recognized = _with_recognizer_outputs(config, trials, notes)
+        recognized = _recognizer_outputs(config, trials, notes)
     jobs = list(_jobs(config, trials, recognized, notes))
     outputs = _run_parallel(jobs, config.n_jobs, progress)
-    result = _collect(outputs, "synthetic" if config.data is None else None, notes)
+    result = _collect(outputs, config.methods, "synthetic" if config.data is None else None, notes)
     result.fitted = {(j.split_seed, j.trial.task.name): next(iter(j.trackers.values())).fitted for j in jobs}
     return result
 
 
-def _with_recognizer_outputs(
-    config: BenchConfig, trials: list[Trial], notes: list[str]
-) -> tuple[list[Trial], dict[str, np.ndarray]]:
+def _recognizer_outputs(config: BenchConfig, trials: list[Trial], notes: list[str]) -> dict[str, np.ndarray]:
+    """Per-frame recognizer outputs of the trials that have them.
+
+    Every trial still takes part in the splits and in training (so the networks are those of the
+    noise run); only test trials with outputs are scored.
+    """
     folder = find_ikea_folder(config.data) if config.data is not None else None
     if folder is None:
         raise DataError(
@@ -102,10 +105,9 @@ def _with_recognizer_outputs(
     with_outputs = [t for t in trials if t.task.dataset == "ikea_asm"]
     skipped = sorted({t.task.name for t in trials} - {t.task.name for t in with_outputs})
     if skipped:
-        notes.append(f"no recognizer outputs for {', '.join(skipped)}: left out of the HAR run")
-    recognized = load_recognizer(folder, config.predictions, with_outputs, soft=config.soft)
+        notes.append(f"no recognizer outputs for {', '.join(skipped)}: trained on, but left out of the scores")
     notes.append(f"recognizer: {config.predictions} ({'probabilities' if config.soft else 'top-1'})")
-    return with_outputs, recognized
+    return load_recognizer(folder, config.predictions, with_outputs, soft=config.soft)
 
 
 def _conditions(config: BenchConfig) -> tuple[Condition, ...]:
@@ -155,7 +157,8 @@ def _jobs(
         for name, split in splits.items():
             if split_seed == 0:
                 notes.append(f"{name}: {len(split.train)} train, {len(split.validation)} val, {len(split.test)} test")
-            for i, trial in enumerate(sorted(split.test, key=lambda t: t.name)):
+            scored = [t for t in split.test if config.kind == "noise" or t.name in recognized]
+            for i, trial in enumerate(sorted(scored, key=lambda t: t.name)):
                 yield _Job(split_seed, trial, trackers[name], conditions, recognized.get(trial.name), i == 0)
 
 
@@ -211,14 +214,18 @@ def _row(job: _Job, trial: Trial, condition: Condition, method: str, tracker: Tr
     }
 
 
-def _collect(outputs: list[tuple], dataset_override: str | None, notes: list[str]) -> BenchResult:
+def _collect(outputs: list[tuple], methods: list[str], dataset_override: str | None, notes: list[str]) -> BenchResult:
     rows, confusions, examples = [], {}, {}
     for trial_rows, trial_confusions, trial_examples in outputs:
         rows.extend(trial_rows)
         for key, matrix in trial_confusions.items():
             confusions[key] = confusions[key] + matrix if key in confusions else matrix
         examples.update(trial_examples)
-    per_trial = pd.DataFrame(rows).sort_values(["task", "noise", "condition", "method", "split_seed", "trial"])
+    per_trial = pd.DataFrame(rows)
+    # Methods keep the configured order (the paper's), which the tables then follow.
+    per_trial["method"] = pd.Categorical(per_trial["method"], categories=methods)
+    per_trial = per_trial.sort_values(["task", "noise", "condition", "method", "split_seed", "trial"])
+    per_trial["method"] = per_trial["method"].astype(str)
     if dataset_override is not None:
         per_trial["dataset"] = dataset_override + "-" + per_trial["dataset"]
     return BenchResult(per_trial.reset_index(drop=True), confusions, examples, notes)
