@@ -24,7 +24,8 @@ from stagetrack.durations import FittedTask
 from stagetrack.errors import DataError
 from stagetrack.nn.networks import FrameRunner, RecurrentNet, state_from_lists, state_to_lists
 from stagetrack.nn.store import sidecar_path
-from stagetrack.nn.windows import window_frames
+from stagetrack.nn.training import train_network
+from stagetrack.nn.windows import Windows, window_frames
 from stagetrack.observations import simulated_input
 from stagetrack.trackers.base import Observation, Tracker
 from stagetrack.trial import Trial
@@ -133,6 +134,22 @@ class NeuralTracker(Tracker):
     @abstractmethod
     def _train(self, trials: list[Trial]) -> tuple[RecurrentNet, list[float]]:
         """A network trained on the selected trials, and its loss per epoch."""
+
+    def _train_on(self, windows: Windows, loss: Callable) -> tuple[RecurrentNet, list[float]]:
+        """A network of this tracker's architecture, trained on ``windows`` with its training parameters."""
+        return train_network(
+            windows,
+            loss,
+            n_inputs=self.n_inputs,
+            n_outputs=self.n_outputs,
+            hidden=self.hidden,
+            layers=self.layers,
+            fc=self.fc,
+            epochs=self.epochs,
+            batch_size=self.batch_size,
+            lr=self.lr,
+            seed=self.random_state,
+        )
 
     @abstractmethod
     def _features(self, observation: int | np.ndarray) -> torch.Tensor:

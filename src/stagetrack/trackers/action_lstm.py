@@ -10,7 +10,7 @@ import torch
 from stagetrack.durations import FittedTask, fit_durations
 from stagetrack.nn.networks import RecurrentNet
 from stagetrack.nn.tracker import NeuralTracker
-from stagetrack.nn.training import masked_binary_cross_entropy, train_network
+from stagetrack.nn.training import masked_binary_cross_entropy
 from stagetrack.nn.windows import Series, Windows, window_frames
 from stagetrack.observations import add_noise
 from stagetrack.splits import trials_by_task
@@ -134,19 +134,7 @@ class ActionLSTM(NeuralTracker):
     def _train(self, trials: list[Trial]) -> tuple[RecurrentNet, list[float]]:
         key = (tuple((t.task.name, t.name) for t in trials), tuple(sorted(self.training_params().items())))
         if key not in _TRAINED:
-            net, history = train_network(
-                self._windows(trials),
-                masked_binary_cross_entropy,
-                n_inputs=N_INPUTS,
-                n_outputs=N_OUTPUTS,
-                hidden=self.hidden,
-                layers=self.layers,
-                fc=self.fc,
-                epochs=self.epochs,
-                batch_size=self.batch_size,
-                lr=self.lr,
-                seed=self.random_state,
-            )
+            net, history = self._train_on(self._windows(trials), masked_binary_cross_entropy)
             _TRAINED[key] = ({k: v.clone() for k, v in net.state_dict().items()}, history)
         weights, history = _TRAINED[key]
         net = RecurrentNet(N_INPUTS, N_OUTPUTS, hidden=self.hidden, layers=self.layers, fc=self.fc)

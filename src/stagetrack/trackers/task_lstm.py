@@ -12,7 +12,7 @@ from stagetrack.durations import FittedTask
 from stagetrack.errors import DataError
 from stagetrack.nn.networks import RecurrentNet
 from stagetrack.nn.tracker import NeuralTracker
-from stagetrack.nn.training import masked_cross_entropy, train_network
+from stagetrack.nn.training import masked_cross_entropy
 from stagetrack.nn.windows import Series, Windows, window_frames
 from stagetrack.observations import add_noise
 from stagetrack.trial import Trial
@@ -96,19 +96,7 @@ class TaskLSTM(NeuralTracker):
             )
             for t in trials
         ]
-        return train_network(
-            Windows.cut(series),
-            masked_cross_entropy,
-            n_inputs=self.n_inputs,
-            n_outputs=self.n_outputs,
-            hidden=self.hidden,
-            layers=self.layers,
-            fc=self.fc,
-            epochs=self.epochs,
-            batch_size=self.batch_size,
-            lr=self.lr,
-            seed=self.random_state,
-        )
+        return self._train_on(Windows.cut(series), masked_cross_entropy)
 
     def _features(self, observation: int | np.ndarray) -> torch.Tensor:
         if isinstance(observation, int):
