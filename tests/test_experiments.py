@@ -144,7 +144,7 @@ def test_train_saves_models_that_the_benchmark_then_loads(tmp_path):
     checkpoints = sorted(models.rglob("*.pt"))
     assert len(checkpoints) == 1 and checkpoints[0].with_suffix(".json").exists()
     sidecar = json.loads(checkpoints[0].with_suffix(".json").read_text())
-    assert sidecar["split_seed"] == 0
+    assert sidecar["split_seed"] == 0 and sidecar["split"] == "random" and sidecar["task"] == "lack_side_table"
     stamp = checkpoints[0].stat().st_mtime_ns
     invoke("bench", "noise", "--config", config, "--methods", "task-lstm", "--tasks", "lack_side_table",
            "--noise", "0", "--seeds", 1, "--models", models, "--out", tmp_path / "again", "--jobs", 1)

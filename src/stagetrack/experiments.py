@@ -139,7 +139,7 @@ def fit_trackers(config: BenchConfig, splits: dict[str, Split], split_seed: int)
 
                 tracker = load_or_fit(
                     tracker, train, config.models_dir, validation=split.validation, data_dir=config.data,
-                    split_seed=split_seed,
+                    split_seed=split_seed, split=config.split,
                 )
             else:
                 tracker.fit(train)

@@ -40,11 +40,12 @@ def load_or_fit(
     validation: Sequence[Trial] | None = None,
     data_dir: str | Path | None = None,
     split_seed: int | None = None,
+    split: str | None = None,
 ) -> Any:
     """The saved model trained as ``tracker`` would be on ``trials``, or ``tracker`` trained and saved.
 
     ``tracker`` is a neural tracker (:class:`stagetrack.nn.tracker.NeuralTracker`); the returned one
-    keeps its inference settings. ``validation``, ``data_dir`` and ``split_seed`` only go into a
+    keeps its inference settings. ``validation``, ``data_dir``, ``split_seed`` and ``split`` only go into a
     newly saved model's description.
     """
     names = [t.name for t in tracker.training_trials(trials)]
@@ -53,5 +54,5 @@ def load_or_fit(
     if path.exists():
         return type(tracker).load(path, tracker.fitted, **tracker.inference_settings())
     tracker.fit(trials, validation=validation)
-    tracker.save(path, data_dir=data_dir, split_seed=split_seed)
+    tracker.save(path, data_dir=data_dir, split_seed=split_seed, split=split)
     return tracker

@@ -265,7 +265,14 @@ class NeuralTracker(Tracker):
 
     # -- saving -------------------------------------------------------------------------------------
 
-    def save(self, path: str | Path, *, data_dir: str | Path | None = None, split_seed: int | None = None) -> Path:
+    def save(
+        self,
+        path: str | Path,
+        *,
+        data_dir: str | Path | None = None,
+        split_seed: int | None = None,
+        split: str | None = None,
+    ) -> Path:
         """Write the checkpoint (``.pt``) and its JSON description next to it; returns the checkpoint path."""
         if not hasattr(self, "model_"):
             raise DataError(f"{self.name}: nothing to save; call fit() first")
@@ -287,6 +294,7 @@ class NeuralTracker(Tracker):
         description = {key: checkpoint[key] for key in shared} | {
             "checkpoint": path.name,
             "data_dir": None if data_dir is None else str(data_dir),
+            "split": split,
             "split_seed": split_seed,
             "random_state": self.random_state,
             "validation": self.validation_,
