@@ -49,19 +49,19 @@ class NeuralTracker(Tracker):
     def __init__(
         self,
         fitted: FittedTask,
-        *,
-        hidden: int,
-        layers: int,
-        fc: int,
-        window_s: float,
-        stride_s: float,
-        noise: float,
-        epochs: int,
-        batch_size: int,
-        lr: float,
-        inference: str,
-        random_state: int,
+        hidden: int = 50,
+        layers: int = 2,
+        fc: int = 50,
+        window_s: float = 5.0,
+        stride_s: float = 1.0,
+        noise: float = 0.2,
+        epochs: int = 15,
+        batch_size: int = 128,
+        lr: float = 1e-3,
+        inference: str = "stream",
+        random_state: int = 0,
     ) -> None:
+        """The defaults are the paper's settings for the task LSTM; subclasses may change them."""
         super().__init__(fitted)
         if inference not in INFERENCE_MODES:
             raise DataError(f"{self.name}: parameter 'inference' is {inference!r}, expected one of {INFERENCE_MODES}")

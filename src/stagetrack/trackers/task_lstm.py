@@ -27,43 +27,15 @@ class TaskLSTM(NeuralTracker):
     input (the action of its ground-truth step) with a fraction ``noise`` of frames replaced by
     another action (drawn once per fit), cut into ``window_s`` windows every ``stride_s``;
     cross-entropy against the ground-truth step at every frame; Adam. See
-    :mod:`stagetrack.nn.tracker` for the inference modes.
+    :mod:`stagetrack.nn.tracker` for the inference modes. Parameters and their defaults (the
+    paper's: 2 × 50 LSTM units, FC 50, 5 s windows every 1 s, 20 % noise, 15 epochs, batch 128,
+    Adam lr 0.001) are those of :class:`~stagetrack.nn.tracker.NeuralTracker`.
 
     Learned attributes: ``model_`` (the network), ``history_`` (training loss per epoch),
     ``train_names_``, ``validation_`` (frame accuracy on validation trials, if given).
     """
 
     name = "task-lstm"
-
-    def __init__(
-        self,
-        fitted: FittedTask,
-        hidden: int = 50,
-        layers: int = 2,
-        fc: int = 50,
-        window_s: float = 5.0,
-        stride_s: float = 1.0,
-        noise: float = 0.2,
-        epochs: int = 15,
-        batch_size: int = 128,
-        lr: float = 1e-3,
-        inference: str = "stream",
-        random_state: int = 0,
-    ) -> None:
-        super().__init__(
-            fitted,
-            hidden=hidden,
-            layers=layers,
-            fc=fc,
-            window_s=window_s,
-            stride_s=stride_s,
-            noise=noise,
-            epochs=epochs,
-            batch_size=batch_size,
-            lr=lr,
-            inference=inference,
-            random_state=random_state,
-        )
 
     @property
     def n_inputs(self) -> int:
