@@ -9,8 +9,9 @@ pytestmark = pytest.mark.nn
 torch = pytest.importorskip("torch")
 
 from stagetrack.durations import fit_durations  # noqa: E402
-from stagetrack.nn.store import load_or_fit, model_key, model_path, sidecar_path  # noqa: E402
+from stagetrack.nn.store import load_or_fit, model_key, model_path, sidecar_path, trial_fingerprint  # noqa: E402
 from stagetrack.trackers import make_tracker  # noqa: E402
+from stagetrack.trial import make_trial  # noqa: E402
 
 TINY = {"hidden": 8, "fc": 8, "epochs": 1, "window_s": 4.0}
 
@@ -58,3 +59,10 @@ def test_load_or_fit_trains_and_saves_once_then_loads(method, nn_toy, tmp_path, 
 
     retrained = load_or_fit(make_tracker(method, fitted, **(TINY | {"epochs": 2})), train, tmp_path)
     assert len(retrained.history_) == 2 and len(list(tmp_path.glob("*.pt"))) == 2
+
+
+def test_a_change_of_labels_is_a_change_of_training_data(nn_toy):
+    task, trials = nn_toy
+    relabelled = make_trial(task, trials[0].name, trials[0].actions[::-1].copy(), task.fps)
+    assert trial_fingerprint(relabelled) != trial_fingerprint(trials[0])
+    assert trial_fingerprint(trials[0]) == trial_fingerprint(make_trial(task, trials[0].name, trials[0].actions, task.fps))

@@ -91,7 +91,8 @@ def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> list
         if condition not in shown:
             continue
         title = f"{e.trial.name}, input {condition}"
-        args = (e.trial.task, e.trial.steps, e.predictions, e.observations, e.trial.fps, title)
+        predictions = {method_label(m, online[m]): steps for m, steps in e.predictions.items()}
+        args = (e.trial.task, e.trial.steps, predictions, e.observations, e.trial.fps, title)
         jobs.append((f"examples/{task}__{condition}.png", plot_example_trial, args))
     Parallel(n_jobs=config.n_jobs)(delayed(plot)(*args, out / name) for name, plot, args in jobs)
     return [name for name, _, _ in jobs]

@@ -21,9 +21,11 @@ EXTRA_COST = 1.0
 # A hair dearer than an extra run: when the two explain a trial equally well, assume the worker
 # did something extra rather than leaving a step out.
 SKIP_COST = 1.0 + 1e-6
-# Among equally good alignments, an earlier extra run costs a trifle more, so that a step begins
-# with the first run of its action (the worker who picks a leg up twice started at the first).
-EARLIER_EXTRA_COST = 1e-9
+# Among equally good alignments, earlier deviations cost a trifle more: a step begins with the
+# first run of its action (the worker who picks a leg up twice started at the first), and a step
+# left out is taken to be a late one (three legs are legs one to three, not two to four), which
+# is also what an observer following the trial as it happens would assume.
+EARLIER_DEVIATION_COST = 1e-9
 
 
 @dataclass(frozen=True)
@@ -79,9 +81,10 @@ def align(task: Task, actions: np.ndarray) -> Alignment:
             if not np.isfinite(here):
                 continue
             if j < n_core:
-                _relax(cost, parent, (r, j + 1), here + SKIP_COST, (r, j, "skip"))
+                skip = SKIP_COST + EARLIER_DEVIATION_COST * (n_core - j)
+                _relax(cost, parent, (r, j + 1), here + skip, (r, j, "skip"))
             if r < n_runs:
-                extra = EXTRA_COST + EARLIER_EXTRA_COST * (n_runs - r)
+                extra = EXTRA_COST + EARLIER_DEVIATION_COST * (n_runs - r)
                 _relax(cost, parent, (r + 1, j), here + extra, (r, j, "extra"))
                 k = j
                 # A run can cover no more equal steps than it has frames, so each gets at least one.

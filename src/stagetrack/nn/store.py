@@ -1,6 +1,7 @@
 """Saved neural trackers: a key for the training that made a model, and load-or-train by that key.
 
-A model's key hashes what its training depended on (method, task, training trial names and the
+A model's key hashes what its training depended on (method, task, training trials — by name and
+by a digest of their labels, so that a change of ground truth is a change of data — and the
 training hyper-parameters), so a benchmark rerun on the same split reuses the saved model and any
 change of data or parameters trains a new one. This module does not import torch.
 """
@@ -20,6 +21,12 @@ def model_key(method: str, task_name: str, train_names: Sequence[str], params: d
     """A short hash of what a training depends on; the order of the trial names does not matter."""
     payload = {"method": method, "task": task_name, "train": sorted(train_names), "params": params}
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def trial_fingerprint(trial: Trial) -> str:
+    """The trial's name with a digest of its action and step labels."""
+    digest = hashlib.sha256(trial.actions.tobytes() + trial.steps.tobytes()).hexdigest()[:12]
+    return f"{trial.name}#{digest}"
 
 
 def model_path(models_dir: str | Path, method: str, task_name: str, key: str) -> Path:
@@ -48,8 +55,8 @@ def load_or_fit(
     keeps its inference settings. ``validation``, ``data_dir``, ``split_seed`` and ``split`` only go into a
     newly saved model's description.
     """
-    names = [t.name for t in tracker.training_trials(trials)]
-    key = model_key(tracker.name, tracker.task.name, names, tracker.training_params())
+    fingerprints = [trial_fingerprint(t) for t in tracker.training_trials(trials)]
+    key = model_key(tracker.name, tracker.task.name, fingerprints, tracker.training_params())
     path = model_path(models_dir, tracker.name, tracker.task.name, key)
     if path.exists():
         return type(tracker).load(path, tracker.fitted, **tracker.inference_settings())
