@@ -36,3 +36,20 @@ def test_bad_noise_level_and_frame_mismatch_are_clear_errors():
     trial = make_trial(TASK, "scan7", np.zeros(10, int), TASK.fps, source="gt.json")
     with pytest.raises(DataError, match="preds.json: 9 frames of predictions for 'scan7'.*gt.json.* 10"):
         check_frames(trial, np.zeros(9), "preds.json")
+
+
+def test_observations_that_do_not_fit_the_task_are_clear_errors():
+    from stagetrack.durations import fit_durations
+    from stagetrack.observations import check_observations
+    from stagetrack.trackers import make_tracker
+
+    trial = make_trial(TASK, "t", np.repeat([0, 3, 5, 3, 5, 0], 20), TASK.fps)
+    assert check_observations(TASK, trial.ideal_actions) is not None
+    with pytest.raises(DataError, match=r"action indices must lie in 0\.\.5 .*found 0\.\.9"):
+        check_observations(TASK, np.array([0, 9]))
+    with pytest.raises(DataError, match=r"\(frames, 6\) probabilities.*shape \(4, 3\)"):
+        check_observations(TASK, np.zeros((4, 3)))
+    fitted = fit_durations(TASK, [trial])
+    for method in ("baseline", "hmm", "hmm-viterbi"):
+        with pytest.raises(DataError, match="lack_coffee_table"):
+            make_tracker(method, fitted).predict(np.full(5, 17))

@@ -12,6 +12,7 @@ import hashlib
 import numpy as np
 
 from stagetrack.errors import DataError
+from stagetrack.task import Task
 from stagetrack.trial import Trial
 
 
@@ -40,6 +41,24 @@ def check_frames(trial: Trial, observations: np.ndarray, source: str) -> np.ndar
             f"but its ground truth ({trial.source or 'trial'}) has {trial.n_frames}"
         )
     return observations
+
+
+def check_observations(task: Task, observations: np.ndarray, source: str = "observations") -> np.ndarray:
+    """A whole trial's observations if they fit the task: (frames,) action indices or (frames, n_actions) probabilities."""
+    observations = np.asarray(observations)
+    if observations.ndim == 1 and np.issubdtype(observations.dtype, np.integer):
+        if len(observations) and (observations.min() < 0 or observations.max() >= task.n_actions):
+            raise DataError(
+                f"{source}: action indices must lie in 0..{task.n_actions - 1} for task {task.name!r}, "
+                f"found {observations.min()}..{observations.max()}"
+            )
+        return observations
+    if observations.ndim == 2 and observations.shape[1] == task.n_actions:
+        return observations
+    raise DataError(
+        f"{source}: expected (frames,) integer action indices or (frames, {task.n_actions}) probabilities "
+        f"for task {task.name!r}, got an array of shape {observations.shape} and type {observations.dtype}"
+    )
 
 
 def _stable_hash(text: str) -> int:

@@ -21,6 +21,7 @@ from typing import Any, ClassVar, Union
 import numpy as np
 
 from stagetrack.durations import FittedTask
+from stagetrack.observations import check_observations
 from stagetrack.trial import Trial
 
 Observation = Union[int, np.integer, np.ndarray]
@@ -61,6 +62,7 @@ class Tracker(ABC):
 
     def predict(self, observations: np.ndarray) -> np.ndarray:
         """Step estimate at every frame of a whole trial, fed one frame at a time from a reset."""
+        observations = check_observations(self.task, observations)
         self.reset()
         return np.fromiter((self.update(o) for o in observations), dtype=np.int64, count=len(observations))
 

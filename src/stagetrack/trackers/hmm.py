@@ -16,6 +16,7 @@ from hmmlearn.hmm import CategoricalHMM
 
 from stagetrack.durations import FittedTask
 from stagetrack.errors import DataError
+from stagetrack.observations import check_observations
 from stagetrack.task import Task
 from stagetrack.trackers.base import Observation, Tracker
 
@@ -130,7 +131,7 @@ class HMMViterbi(_FixedHMM):
 
     def predict(self, observations: np.ndarray) -> np.ndarray:
         """The Viterbi step path of a whole trial's observations, (T,) actions or (T, n_actions) probabilities."""
-        observations = np.asarray(observations)
+        observations = check_observations(self.task, observations)
         actions = observations.argmax(axis=1) if observations.ndim == 2 else observations
         _, steps = self.model_.decode(actions.astype(np.int64).reshape(-1, 1), algorithm="viterbi")
         return steps.astype(np.int64)
