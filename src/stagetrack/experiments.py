@@ -159,7 +159,8 @@ def _jobs(
                 notes.append(f"{name}: {len(split.train)} train, {len(split.validation)} val, {len(split.test)} test")
             scored = [t for t in split.test if config.kind == "noise" or t.name in recognized]
             for i, trial in enumerate(sorted(scored, key=lambda t: t.name)):
-                yield _Job(split_seed, trial, trackers[name], conditions, recognized.get(trial.name), i == 0)
+                keep_example = split_seed == 0 and i == 0
+                yield _Job(split_seed, trial, trackers[name], conditions, recognized.get(trial.name), keep_example)
 
 
 def _run_parallel(jobs: list[_Job], n_jobs: int, progress: bool) -> list[tuple]:
@@ -190,13 +191,17 @@ def _score_trial(job: _Job) -> tuple[list[dict], dict, dict]:
             scores = trial_metrics(trial.steps, predicted, trial.fps)
             rows.append(_row(job, trial, condition, method, tracker, scores))
             key = (trial.task.name, condition.label, method)
-            matrix = confusion(trial.steps, predicted, trial.task.n_steps)
-            confusions[key] = confusions[key] + matrix if key in confusions else matrix
-            if example is not None and job.split_seed == 0:
+            _add_counts(confusions, key, confusion(trial.steps, predicted, trial.task.n_steps))
+            if example is not None:
                 example.predictions[method] = predicted
-        if example is not None and job.split_seed == 0:
+        if example is not None:
             examples[(trial.task.name, condition.label)] = example
     return rows, confusions, examples
+
+
+def _add_counts(confusions: dict, key: tuple, matrix: np.ndarray) -> None:
+    """Pool a confusion matrix into ``confusions[key]``."""
+    confusions[key] = confusions[key] + matrix if key in confusions else matrix
 
 
 def _row(job: _Job, trial: Trial, condition: Condition, method: str, tracker: Tracker, scores: dict) -> dict:
@@ -219,7 +224,7 @@ def _collect(outputs: list[tuple], methods: list[str], dataset_override: str | N
     for trial_rows, trial_confusions, trial_examples in outputs:
         rows.extend(trial_rows)
         for key, matrix in trial_confusions.items():
-            confusions[key] = confusions[key] + matrix if key in confusions else matrix
+            _add_counts(confusions, key, matrix)
         examples.update(trial_examples)
     per_trial = pd.DataFrame(rows)
     # Methods keep the configured order (the paper's), which the tables then follow.
