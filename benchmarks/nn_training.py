@@ -22,7 +22,7 @@ import torch
 
 from stagetrack.datasets import load_dataset
 from stagetrack.durations import fit_durations
-from stagetrack.nn.tracker import NeuralTracker
+from stagetrack.trackers.neural import NeuralTracker
 from stagetrack.observations import simulated_input
 from stagetrack.splits import Split, split_tasks
 from stagetrack.trackers import make_tracker

@@ -51,7 +51,8 @@ def long_input(trials: list[Trial], n_frames: int, rng: np.random.Generator) -> 
     # A recognizer's soft output: half its mass on the reported action, the rest spread at random.
     soft = 0.5 * rng.dirichlet(np.ones(task.n_actions), n_frames)
     soft[np.arange(n_frames), hard] += 0.5
-    return {"hard": np.split(hard, boundaries), "soft": np.split(soft, boundaries)}
+    # What a recognizer hands over frame by frame: Python ints, or float64 vectors.
+    return {"hard": [part.tolist() for part in np.split(hard, boundaries)], "soft": list(np.split(soft, boundaries))}
 
 
 def frames_per_second(tracker: Tracker, trials: list[np.ndarray]) -> float:
@@ -64,7 +65,7 @@ def frames_per_second(tracker: Tracker, trials: list[np.ndarray]) -> float:
             for observation in observations:
                 update(observation)
         else:
-            tracker.predict(observations)
+            tracker.predict(np.asarray(observations))
     return sum(len(o) for o in trials) / (time.perf_counter() - start)
 
 

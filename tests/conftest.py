@@ -32,3 +32,18 @@ def nn_toy():
         return np.concatenate([np.full(rng.integers(6, 16), a) for a in task.step_actions])
 
     return task, [make_trial(task, f"toy-{i}", scripted(), fps=task.fps) for i in range(48)]
+
+
+@pytest.fixture(scope="session")
+def ikea(shared_data) -> Path:
+    """The real IKEA ASM folder."""
+    return shared_data / "ikea_asm"
+
+
+@pytest.fixture(scope="session")
+def trials(ikea):
+    """Every real trial of the built-in IKEA ASM tasks."""
+    from stagetrack.datasets.ikea_asm import read_classes, read_ground_truth
+    from stagetrack.task import builtin_tasks
+
+    return read_ground_truth(ikea / "gt_segments.json", read_classes(ikea / "classes.txt"), builtin_tasks("ikea_asm"))

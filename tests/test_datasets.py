@@ -2,7 +2,8 @@ from collections import Counter
 
 import pytest
 
-from stagetrack.datasets import find_ikea_folder, load_dataset, untracked_videos
+from stagetrack.datasets import load_dataset, open_data
+from stagetrack.datasets.ikea_asm import find_ikea_folder
 from stagetrack.errors import DataError
 
 ALL_TASKS = {"ha4m_gear_train": 3, "lack_coffee_table": 14, "lack_side_table": 15, "lack_tv_bench": 15}
@@ -45,8 +46,9 @@ def test_find_ikea_folder_and_untracked_videos(shared_data, tmp_path):
     assert find_ikea_folder(shared_data) == shared_data / "ikea_asm"
     assert find_ikea_folder(shared_data / "ikea_asm") == shared_data / "ikea_asm"
     assert find_ikea_folder(tmp_path) is None
-    assert untracked_videos(shared_data) == {"Kallax_Shelf_Drawer": 29}
-    assert untracked_videos(tmp_path) == {}
+    assert open_data(shared_data).untracked_videos() == {"Kallax_Shelf_Drawer": 29}
+    assert open_data(shared_data / "ha4m").untracked_videos() == {}
+    assert open_data(shared_data).datasets == ("ikea_asm", "ha4m")
 
 
 def test_folder_without_a_dataset(tmp_path):

@@ -5,28 +5,14 @@ import numpy as np
 import pytest
 
 from stagetrack.datasets.ikea_asm import (
-    available_recognizers,
     builtin_classes,
     folder_classes,
-    load_recognizer,
     read_classes,
     read_ground_truth,
-    read_predictions,
-    read_probabilities,
     untracked_furniture,
 )
 from stagetrack.errors import DataError
 from stagetrack.task import builtin_tasks, load_task
-
-@pytest.fixture(scope="module")
-def ikea(shared_data) -> Path:
-    return shared_data / "ikea_asm"
-
-
-@pytest.fixture(scope="module")
-def trials(ikea):
-    return read_ground_truth(ikea / "gt_segments.json", read_classes(ikea / "classes.txt"), builtin_tasks("ikea_asm"))
-
 
 @pytest.fixture(scope="module")
 def database(ikea) -> dict:
@@ -140,96 +126,3 @@ def test_key_without_furniture_folder_is_an_error(tmp_path):
     path = write_gt(tmp_path, segments(SIDE_TABLE_SCRIPT), key="scan_only")
     with pytest.raises(DataError, match=r"'scan_only' is not of the form '<Furniture>/<scan>'"):
         read_ground_truth(path, builtin_classes(), builtin_tasks("ikea_asm"))
-
-
-@pytest.mark.realdata
-def test_predictions_map_runs_to_action_indices(trials, ikea):
-    path = ikea / "predictions" / "stgcn.json"
-    predictions = read_predictions(path, trials)
-    assert set(predictions) == {t.name for t in trials}
-    for trial in trials:
-        assert predictions[trial.name].shape == (trial.n_frames,)
-        assert predictions[trial.name].min() >= 0 and predictions[trial.name].max() < trial.task.n_actions
-    # First runs of the first scan in stgcn.json: NA [0, 64), align leg screw [64, 128), spin leg [128, 384).
-    first = next(t for t in trials if t.name == "Lack_TV_Bench/0008_black_floor_08_04_2019_08_28_11_26")
-    spin_leg = first.task.action_names.index("spin leg")
-    assert set(predictions[first.name][:128].tolist()) == {0}
-    assert set(predictions[first.name][128:384].tolist()) == {spin_leg}
-
-
-@pytest.mark.realdata
-def test_predictions_with_wrong_frame_count_name_the_file(trials, ikea, tmp_path):
-    trial = trials[0]
-    results = json.loads((ikea / "predictions" / "stgcn.json").read_text())
-    results["results"][trial.name][-1]["segment"][1] -= 10
-    path = tmp_path / "short.json"
-    path.write_text(json.dumps(results))
-    with pytest.raises(DataError, match=rf"{path}: {trial.n_frames - 10} frames of predictions"):
-        read_predictions(path, [trial])
-
-
-@pytest.mark.realdata
-def test_predictions_missing_scan_is_named(trials, tmp_path):
-    path = tmp_path / "empty.json"
-    path.write_text('{"version": "VERSION 1.3", "results": {}}')
-    with pytest.raises(DataError, match=rf"{path}: no results for scan '{trials[0].name}'"):
-        read_predictions(path, trials[:1])
-
-
-@pytest.mark.realdata
-def test_probabilities_merge_null_classes(trials, ikea):
-    path = ikea / "predictions" / "stgcn.probs.npz"
-    probabilities = read_probabilities(path, trials)
-    raw_archive = np.load(path)
-    for trial in trials:
-        probs = probabilities[trial.name]
-        assert probs.shape == (trial.n_frames, trial.task.n_actions) and probs.dtype == np.float64
-        np.testing.assert_allclose(probs.sum(axis=1), 1.0, atol=1e-12)
-    trial = trials[0]
-    raw = raw_archive[trial.name.replace("/", "__")].astype(np.float64)
-    raw /= raw.sum(axis=1, keepdims=True)
-    task_columns = list(trial.task.action_ids[1:])
-    np.testing.assert_allclose(probabilities[trial.name][:, 1:], raw[:, task_columns])
-    null_classes = [c for c in range(33) if c not in task_columns]
-    np.testing.assert_allclose(probabilities[trial.name][:, 0], raw[:, null_classes].sum(axis=1))
-
-
-@pytest.mark.realdata
-def test_probabilities_missing_scan_and_wrong_shape(trials, tmp_path):
-    trial = trials[0]
-    path = tmp_path / "bad.probs.npz"
-    np.savez(path, other=np.ones((trial.n_frames, 33)))
-    with pytest.raises(DataError, match=rf"{path}: no probabilities for scan '{trial.name}'"):
-        read_probabilities(path, [trial])
-    np.savez(path, **{trial.name.replace("/", "__"): np.ones((trial.n_frames, 30))})
-    with pytest.raises(DataError, match=r"has shape \(\d+, 30\), expected \(frames, 33\)"):
-        read_probabilities(path, [trial])
-
-
-@pytest.mark.realdata
-def test_available_recognizers(shared_data):
-    hard = ["c3d", "hcn", "i3d_depth", "i3d_rgb_dev1", "i3d_rgb_dev2", "i3d_rgb_dev3", "p3d", "stgcn"]
-    assert available_recognizers(shared_data) == hard
-    assert available_recognizers(shared_data / "ikea_asm", soft=True) == ["hcn", "i3d_rgb_dev3", "stgcn"]
-
-
-@pytest.mark.realdata
-def test_load_recognizer_hard_and_soft(shared_data, trials):
-    hard = load_recognizer(shared_data, "hcn", trials)
-    soft = load_recognizer(shared_data, "hcn", trials, soft=True)
-    trial = trials[0]
-    assert hard[trial.name].shape == (trial.n_frames,)
-    assert soft[trial.name].shape == (trial.n_frames, trial.task.n_actions)
-
-
-@pytest.mark.realdata
-def test_unknown_recognizer_lists_available(shared_data, trials):
-    expected = r"no class probabilities of recognizer 'c3d'; available: hcn, i3d_rgb_dev3, stgcn"
-    with pytest.raises(DataError, match=expected):
-        load_recognizer(shared_data, "c3d", trials, soft=True)
-
-
-@pytest.mark.realdata
-def test_recognizer_without_ikea_folder(tmp_path, trials):
-    with pytest.raises(DataError, match=r"no IKEA ASM folder"):
-        load_recognizer(tmp_path, "stgcn", trials)

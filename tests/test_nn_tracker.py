@@ -99,14 +99,6 @@ def test_a_pickled_tracker_runs_on(tracker, toy):
     np.testing.assert_array_equal([copy.update(o) for o in observations[10:]], expected[10:])
 
 
-def test_bad_observations_are_named(tracker):
-    tracker.reset()
-    with pytest.raises(DataError, match="not an action index"):
-        tracker.update(tracker.task.n_actions)
-    with pytest.raises(DataError, match="soft observation has 2 values, expected 3"):
-        tracker.update(np.array([0.5, 0.5]))
-
-
 @pytest.mark.parametrize("method", METHODS)
 def test_same_seed_same_predictions_other_seed_other_network(method, toy):
     fitted, train, observations = toy

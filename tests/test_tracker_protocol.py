@@ -6,6 +6,8 @@ import json
 import numpy as np
 import pytest
 
+from stagetrack.errors import DataError
+
 from stagetrack.durations import fit_durations
 from stagetrack.observations import add_noise
 from stagetrack.task import Task
@@ -110,3 +112,41 @@ def test_predict_equals_updates_after_reset(tracker):
     online = run(tracker, OBSERVATIONS)
     tracker.update(3)  # predict must start from a reset, not from where the tracker stands
     np.testing.assert_array_equal(tracker.predict(OBSERVATIONS), online)
+
+
+@pytest.mark.parametrize(
+    ("observation", "message"),
+    [
+        (TASK.n_actions, r"observation 4 is not an action index of task 'toy' \(expected 0..3; map dataset class ids"),
+        (-1, r"observation -1 is not an action index"),
+        (np.int64(7), r"observation 7 is not an action index"),
+        (np.array([0.5, 0.5]), r"observation is a vector of shape \(2,\), expected an action index 0..3 or 4 prob"),
+        (np.array([0.5, np.nan, 0.2, 0.3]), r"soft observation holds NaN"),
+        ("a", r"observation is str, expected an action index"),
+        (True, r"observation is bool"),
+    ],
+)
+def test_update_rejects_what_is_not_an_observation_of_the_task(tracker, observation, message):
+    tracker.reset()
+    with pytest.raises(DataError, match=message):
+        tracker.update(observation)
+
+
+def test_update_takes_numpy_integers_and_lists(tracker):
+    first = run(tracker, OBSERVATIONS[:20])
+    tracker.reset()
+    np.testing.assert_array_equal([tracker.update(np.int32(o)) for o in OBSERVATIONS[:20]], first)
+    tracker.reset()
+    np.testing.assert_array_equal([tracker.update(list(np.eye(4)[o])) for o in OBSERVATIONS[:20]], first)
+
+
+def test_estimate_reports_the_current_step(tracker):
+    tracker.reset()
+    for o in OBSERVATIONS[:30]:
+        step = tracker.update(o)
+        estimate = tracker.estimate()
+        assert estimate.step == step
+        if estimate.confidence is not None:
+            assert 0.0 <= estimate.confidence <= 1.0
+    estimates = tracker.predict_estimates(OBSERVATIONS)
+    np.testing.assert_array_equal(estimates.steps, tracker.predict(OBSERVATIONS))

@@ -134,12 +134,12 @@ def reproduce(
     jobs: JobsOption = None,
 ) -> None:
     """The paper's experiments: the noise benchmark, and the HAR benchmark where outputs exist."""
-    from stagetrack.datasets import find_ikea_folder
+    from stagetrack.datasets import open_data
 
     # One models folder for both runs: the networks trained for the noise run serve the HAR run.
     common = dict(data=data, split_seeds=split_seeds, methods=_csv(methods), n_jobs=jobs, models_dir=out / "models")
     _bench("noise", None, out=out / "noise", **common)
-    if data is not None and find_ikea_folder(data) is not None:
+    if data is not None and "stgcn" in open_data(data).recognizer_names():
         _bench("har", None, out=out / "har-stgcn", predictions="stgcn", **common)
     else:
         console.print("no recognizer outputs in the data: HAR benchmark skipped (give --data with IKEA ASM)")
@@ -149,10 +149,11 @@ def reproduce(
 @reports_data_errors
 def data_inspect(data: Annotated[Path, typer.Option("--data", help="dataset folder")]) -> None:
     """Per task: how many trials follow the script exactly, and how the others deviate."""
-    from stagetrack.datasets import load_dataset, untracked_videos
+    from stagetrack.datasets import open_data
     from stagetrack.datasets.deviations import deviation_report, format_deviations
 
-    print(format_deviations(deviation_report(load_dataset(data)), untracked_videos(data)))
+    folder = open_data(data)
+    print(format_deviations(deviation_report(folder.trials()), folder.untracked_videos()))
 
 
 @data_app.command("calibrate")

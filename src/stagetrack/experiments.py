@@ -3,13 +3,18 @@
 One run: load trials (a dataset folder or the synthetic default), split each task, fit step
 durations and trackers on the training trials only, feed each test trial's observations to each
 tracker (in parallel over trials), and score the estimates against the step ground truth.
+
+Each input condition is an input source (:mod:`stagetrack.observations`): a noise level with a
+noise seed, or a recognizer's outputs. A tracker whose fit depends on the source
+(:meth:`~stagetrack.trackers.base.Tracker.input_key`) is fitted once per split and distinct key,
+on the training trials' observations under that source; the others once per split.
 """
 
 from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Iterator
+from collections.abc import Hashable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,25 +23,15 @@ from joblib import Parallel, delayed
 from rich.progress import Progress
 
 from stagetrack.config import BenchConfig
-from stagetrack.datasets import find_ikea_folder, load_dataset
-from stagetrack.datasets.ikea_asm import load_recognizer
+from stagetrack.datasets import DataFolder, open_data
 from stagetrack.datasets.synthetic import synthetic_dataset
 from stagetrack.durations import FittedTask, fit_durations
 from stagetrack.errors import DataError
 from stagetrack.metrics import confusion, trial_metrics
-from stagetrack.observations import simulated_input
+from stagetrack.observations import InputSource, SimulatedNoise
 from stagetrack.splits import Split, split_tasks
-from stagetrack.trackers import Tracker, make_tracker
+from stagetrack.trackers import Tracker, make_tracker, tracker_class
 from stagetrack.trial import Trial
-
-
-@dataclass(frozen=True)
-class Condition:
-    """One input condition: a noise level with a noise seed, or a recognizer's outputs."""
-
-    label: str
-    noise: float = math.nan
-    noise_seed: int = 0
 
 
 @dataclass
@@ -59,108 +54,117 @@ class BenchResult:
     fitted: dict[tuple[int, str], FittedTask] = field(default_factory=dict)
 
 
+#: Fitted trackers of one task: method -> input key -> tracker.
+FittedTrackers = dict[str, dict[Hashable, Tracker]]
+
+
 @dataclass(frozen=True)
 class _Job:
     split_seed: int
     trial: Trial
-    trackers: dict[str, Tracker]
-    conditions: tuple[Condition, ...]
-    recognized: np.ndarray | None
+    trackers: FittedTrackers
+    conditions: tuple[InputSource, ...]
     keep_example: bool
 
 
-def load_trials(config: BenchConfig) -> tuple[list[Trial], str]:
-    """The run's trials and the name of where they came from."""
+def load_trials(config: BenchConfig, folder: DataFolder | None = None) -> tuple[list[Trial], str]:
+    """The run's trials and the name of where they came from (``folder``: the opened ``config.data``)."""
     if config.data is None:
         return synthetic_dataset(config.synthetic_trials, config.synthetic_seed, config.tasks), "synthetic"
-    return load_dataset(config.data, config.tasks, ha4m_split=config.ha4m_split), str(config.data)
+    folder = folder or open_data(config.data)
+    return folder.trials(config.tasks, ha4m_split=config.ha4m_split), str(config.data)
 
 
 def run_benchmark(config: BenchConfig, progress: bool = True) -> BenchResult:
     """Run the benchmark that ``config`` describes."""
-    trials, source = load_trials(config)
-    notes = [f"trials: {len(trials)} from {source}"]
-    recognized: dict[str, np.ndarray] = {}
-    if config.kind == "har":
-        recognized = _recognizer_outputs(config, trials, notes)
-    jobs = list(_jobs(config, trials, recognized, notes))
+    folder = open_data(config.data) if config.data is not None else None
+    trials, where = load_trials(config, folder)
+    notes = [f"trials: {len(trials)} from {where}"]
+    conditions = input_conditions(config, folder, trials, notes)
+    jobs = list(_jobs(config, trials, conditions, notes))
     outputs = _run_parallel(jobs, config.n_jobs, progress)
     result = _collect(outputs, config.methods, "synthetic" if config.data is None else None, notes)
-    result.fitted = {(j.split_seed, j.trial.task.name): next(iter(j.trackers.values())).fitted for j in jobs}
+    result.fitted = {(j.split_seed, j.trial.task.name): _any_tracker(j.trackers).fitted for j in jobs}
     return result
 
 
-def _recognizer_outputs(config: BenchConfig, trials: list[Trial], notes: list[str]) -> dict[str, np.ndarray]:
-    """Per-frame recognizer outputs of the trials that have them.
+def input_conditions(
+    config: BenchConfig, folder: DataFolder | None, trials: list[Trial], notes: list[str]
+) -> tuple[InputSource, ...]:
+    """The run's input sources: every noise level and seed, or the configured recognizer's outputs.
 
-    Every trial still takes part in the splits and in training (so the networks are those of the
-    noise run); only test trials with outputs are scored.
+    In a recognizer run every trial still takes part in the splits and in training (so the
+    networks are those of the noise run); only test trials with outputs are scored.
     """
-    folder = find_ikea_folder(config.data) if config.data is not None else None
+    if config.kind == "noise":
+        return tuple(SimulatedNoise(p, seed) for p in config.noise for seed in range(config.seeds))
     if folder is None:
-        raise DataError(
-            f"{config.data or 'synthetic data'}: bench har needs --data with recognizer outputs "
-            "(an IKEA ASM folder with predictions/<name>.json)"
-        )
-    with_outputs = [t for t in trials if t.task.dataset == "ikea_asm"]
-    skipped = sorted({t.task.name for t in trials} - {t.task.name for t in with_outputs})
+        raise DataError("synthetic data: bench har needs --data with recognizer outputs (predictions/<name>.json)")
+    outputs = folder.recognizer(config.predictions, trials, soft=config.soft)
+    skipped = sorted({t.task.name for t in trials if not outputs.covers(t)})
     if skipped:
         notes.append(f"no recognizer outputs for {', '.join(skipped)}: trained on, but left out of the scores")
-    notes.append(f"recognizer: {config.predictions} ({'probabilities' if config.soft else 'top-1'})")
-    return load_recognizer(folder, config.predictions, with_outputs, soft=config.soft)
+    notes.append(f"recognizer: {outputs.name} ({'probabilities' if config.soft else 'top-1'})")
+    return (outputs,)
 
 
-def _conditions(config: BenchConfig) -> tuple[Condition, ...]:
-    if config.kind == "har":
-        return (Condition(config.predictions),)
-    return tuple(Condition(noise_label(p), p, seed) for p in config.noise for seed in range(config.seeds))
-
-
-def noise_label(level: float) -> str:
-    """A noise level as the paper prints it ("0.0", "0.3"), with more digits only where needed."""
-    return f"{level:.1f}" if float(f"{level:.1f}") == level else f"{level:g}"
-
-
-def fit_trackers(config: BenchConfig, splits: dict[str, Split], split_seed: int) -> dict[str, dict[str, Tracker]]:
+def fit_trackers(
+    config: BenchConfig, splits: dict[str, Split], split_seed: int, conditions: Sequence[InputSource] = ()
+) -> dict[str, FittedTrackers]:
     """Trackers of every configured method for every task, fitted on the training trials only.
 
-    Each tracker is given the training trials of every task (a generic method learns from all);
-    with ``config.models_dir``, networks are loaded from there, or trained and saved there.
+    Each tracker is given the training trials of every task (a generic method learns from all) and
+    its task's validation trials; a tracker whose fit depends on the input source is fitted once
+    per distinct :meth:`~stagetrack.trackers.base.Tracker.input_key` of ``conditions``. With
+    ``config.models_dir``, networks are loaded from there, or trained and saved there.
     """
     train = [t for split in splits.values() for t in split.train]
-    trackers: dict[str, dict[str, Tracker]] = {}
+    trackers: dict[str, FittedTrackers] = {}
     for name, split in splits.items():
         fitted = fit_durations(split.train[0].task, split.train)
         trackers[name] = {}
         for method in config.methods:
-            tracker = make_tracker(method, fitted, **config.method_params.get(method, {}))
-            if config.models_dir is not None and hasattr(tracker, "save"):
-                from stagetrack.nn.store import load_or_fit
-
-                tracker = load_or_fit(
-                    tracker, train, config.models_dir, validation=split.validation, data_dir=config.data,
-                    split_seed=split_seed, split=config.split,
-                )
-            else:
-                tracker.fit(train)
-            trackers[name][method] = tracker
+            cls = tracker_class(method)
+            sources = {cls.input_key(source): source for source in conditions} or {None: None}
+            trackers[name][method] = {
+                key: _fit_one(config, method, fitted, train, split, split_seed, source)
+                for key, source in sources.items()
+            }
     return trackers
 
 
+def _fit_one(
+    config: BenchConfig, method: str, fitted: FittedTask, train: list[Trial], split: Split, split_seed: int,
+    source: InputSource | None,
+) -> Tracker:
+    tracker = make_tracker(method, fitted, **config.method_params.get(method, {}))
+    if config.models_dir is not None and hasattr(tracker, "save"):
+        from stagetrack.nn.store import load_or_fit
+
+        return load_or_fit(
+            tracker, train, config.models_dir, validation=split.validation, source=source,
+            data_dir=config.data, split_seed=split_seed, split=config.split,
+        )
+    return tracker.fit(train, validation=split.validation, source=source)
+
+
+def _any_tracker(trackers: FittedTrackers) -> Tracker:
+    return next(iter(next(iter(trackers.values())).values()))
+
+
 def _jobs(
-    config: BenchConfig, trials: list[Trial], recognized: dict[str, np.ndarray], notes: list[str]
+    config: BenchConfig, trials: list[Trial], conditions: tuple[InputSource, ...], notes: list[str]
 ) -> Iterator[_Job]:
-    conditions = _conditions(config)
     for split_seed in range(config.split_seeds):
         splits = split_tasks(trials, config.split, split_seed)
-        trackers = fit_trackers(config, splits, split_seed)
+        trackers = fit_trackers(config, splits, split_seed, conditions)
         for name, split in splits.items():
             if split_seed == 0:
                 notes.append(f"{name}: {len(split.train)} train, {len(split.validation)} val, {len(split.test)} test")
-            scored = [t for t in split.test if config.kind == "noise" or t.name in recognized]
+            scored = [t for t in split.test if all(c.covers(t) for c in conditions)]
             for i, trial in enumerate(sorted(scored, key=lambda t: t.name)):
                 keep_example = split_seed == 0 and i == 0
-                yield _Job(split_seed, trial, trackers[name], conditions, recognized.get(trial.name), keep_example)
+                yield _Job(split_seed, trial, trackers[name], conditions, keep_example)
 
 
 def _run_parallel(jobs: list[_Job], n_jobs: int, progress: bool) -> list[tuple]:
@@ -182,11 +186,10 @@ def _score_trial(job: _Job) -> tuple[list[dict], dict, dict]:
     trial = job.trial
     rows, confusions, examples = [], {}, {}
     for condition in job.conditions:
-        observations = job.recognized if job.recognized is not None else simulated_input(
-            trial, condition.noise, condition.noise_seed
-        )
-        example = Example(trial, observations) if job.keep_example and condition.noise_seed == 0 else None
-        for method, tracker in job.trackers.items():
+        observations = condition.observations(trial)
+        example = Example(trial, observations) if job.keep_example and _first_seed(condition) else None
+        for method, by_key in job.trackers.items():
+            tracker = by_key[tracker_class(method).input_key(condition)]
             predicted = tracker.predict(observations)
             scores = trial_metrics(trial.steps, predicted, trial.fps)
             rows.append(_row(job, trial, condition, method, tracker, scores))
@@ -199,21 +202,25 @@ def _score_trial(job: _Job) -> tuple[list[dict], dict, dict]:
     return rows, confusions, examples
 
 
+def _first_seed(condition: InputSource) -> bool:
+    return getattr(condition, "seed", 0) == 0
+
+
 def _add_counts(confusions: dict, key: tuple, matrix: np.ndarray) -> None:
     """Pool a confusion matrix into ``confusions[key]``."""
     confusions[key] = confusions[key] + matrix if key in confusions else matrix
 
 
-def _row(job: _Job, trial: Trial, condition: Condition, method: str, tracker: Tracker, scores: dict) -> dict:
+def _row(job: _Job, trial: Trial, condition: InputSource, method: str, tracker: Tracker, scores: dict) -> dict:
     return {
         "task": trial.task.name,
         "dataset": trial.task.dataset,
         "condition": condition.label,
-        "noise": condition.noise,
+        "noise": getattr(condition, "level", math.nan),
         "method": method,
         "online": tracker.online,
         "split_seed": job.split_seed,
-        "noise_seed": condition.noise_seed,
+        "noise_seed": getattr(condition, "seed", 0),
         "trial": trial.name,
         **scores,
     }

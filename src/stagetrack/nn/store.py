@@ -44,22 +44,29 @@ def load_or_fit(
     trials: Sequence[Trial],
     models_dir: str | Path,
     *,
-    validation: Sequence[Trial] | None = None,
+    validation: Sequence[Trial] = (),
+    source: Any = None,
     data_dir: str | Path | None = None,
     split_seed: int | None = None,
     split: str | None = None,
 ) -> Any:
     """The saved model trained as ``tracker`` would be on ``trials``, or ``tracker`` trained and saved.
 
-    ``tracker`` is a neural tracker (:class:`stagetrack.nn.tracker.NeuralTracker`); the returned one
-    keeps its inference settings. ``validation``, ``data_dir``, ``split_seed`` and ``split`` only go into a
-    newly saved model's description.
+    ``tracker`` is a neural tracker (:class:`stagetrack.trackers.neural.NeuralTracker`); the returned one
+    keeps its inference settings. ``source`` is the input source the tracker is fitted under
+    (:meth:`~stagetrack.trackers.base.Tracker.fit`); its :meth:`input_key`, when not None, is part
+    of the model's key. ``data_dir``, ``split_seed`` and ``split`` only go into a newly saved model's
+    description.
     """
     fingerprints = [trial_fingerprint(t) for t in tracker.training_trials(trials)]
-    key = model_key(tracker.name, tracker.task.name, fingerprints, tracker.training_params())
+    params = tracker.training_params()
+    input_key = type(tracker).input_key(source) if source is not None else None
+    if input_key is not None:
+        params = params | {"input": repr(input_key)}
+    key = model_key(tracker.name, tracker.task.name, fingerprints, params)
     path = model_path(models_dir, tracker.name, tracker.task.name, key)
     if path.exists():
         return type(tracker).load(path, tracker.fitted, **tracker.inference_settings())
-    tracker.fit(trials, validation=validation)
+    tracker.fit(trials, validation=validation, source=source)
     tracker.save(path, data_dir=data_dir, split_seed=split_seed, split=split)
     return tracker

@@ -6,7 +6,7 @@ from importlib import import_module
 
 from stagetrack.durations import FittedTask
 from stagetrack.errors import DataError
-from stagetrack.trackers.base import Observation, Tracker, hard
+from stagetrack.trackers.base import Estimate, Estimates, Observation, Tracker
 
 # Imported on first use, so that the neural trackers need torch only when they are asked for.
 TRACKERS: dict[str, str] = {
@@ -32,4 +32,4 @@ def make_tracker(name: str, fitted: FittedTask, **params) -> Tracker:
     return tracker_class(name)(fitted, **params)
 
 
-__all__ = ["TRACKERS", "Observation", "Tracker", "hard", "make_tracker", "tracker_class"]
+__all__ = ["TRACKERS", "Estimate", "Estimates", "Observation", "Tracker", "make_tracker", "tracker_class"]

@@ -9,7 +9,7 @@ import torch
 
 from stagetrack.durations import FittedTask, fit_durations
 from stagetrack.nn.networks import RecurrentNet
-from stagetrack.nn.tracker import NeuralTracker
+from stagetrack.trackers.neural import NeuralTracker
 from stagetrack.nn.training import masked_binary_cross_entropy
 from stagetrack.nn.windows import Series, Windows, window_frames
 from stagetrack.observations import add_noise

@@ -3,35 +3,73 @@
 A tracker is built from a :class:`~stagetrack.durations.FittedTask` and constructor parameters
 (scikit-learn style), may learn from training trials with :meth:`Tracker.fit` (learned attributes
 end in an underscore), and then follows one trial a frame at a time (river style): ``reset()``,
-then ``update(observation)`` per frame, which returns the current step index. The per-trial state
-named in ``state_fields`` can be snapshotted with :meth:`Tracker.get_state` as plain JSON values
-and restored with :meth:`Tracker.set_state`.
+then ``update(observation)`` per frame, which returns the current step index, and
+``estimate()``, which says what else the tracker knows after that frame (how sure it is, how long
+the step and the task still take). The per-trial state named in ``state_fields`` can be
+snapshotted with :meth:`Tracker.get_state` as plain JSON values and restored with
+:meth:`Tracker.set_state`.
 
 An observation is an action index of the task (hard) or a probability vector over the task's
-actions (soft). Trackers that need a hard input take the most probable action.
+actions (soft). ``update`` checks it against the task and raises a one-line
+:class:`~stagetrack.errors.DataError` for anything else: trackers read their input through
+:meth:`Tracker._observation`, whose fast paths keep the check to a few percent of a frame's cost,
+or check the common cases inline and hand the rest to :meth:`Tracker._checked`.
 """
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Hashable, Sequence
 from copy import deepcopy
-from typing import Any, ClassVar, Union
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any, ClassVar, Union
 
 import numpy as np
 
 from stagetrack.durations import FittedTask
+from stagetrack.errors import DataError
 from stagetrack.observations import check_observations
 from stagetrack.trial import Trial
+
+if TYPE_CHECKING:
+    from stagetrack.observations import InputSource
 
 Observation = Union[int, np.integer, np.ndarray]
 
 
-def hard(observation: Observation) -> int:
-    """The action index of an observation: itself if hard, the most probable action if soft."""
-    if isinstance(observation, np.ndarray) and observation.ndim == 1:
-        return int(observation.argmax())
-    return int(observation)
+@dataclass(frozen=True)
+class Estimate:
+    """What a tracker knows after a frame; fields a tracker cannot tell are None.
+
+    ``confidence`` is the posterior probability of ``step``; ``step_remaining_s`` the expected
+    seconds until the current step ends; ``task_remaining_s`` the expected seconds until the last
+    step (the null step after the assembly) begins; ``step_starts_s`` the expected seconds from now
+    until each later step begins, for steps ``step + 1 .. n_steps - 1``.
+    """
+
+    step: int
+    confidence: float | None = None
+    step_remaining_s: float | None = None
+    task_remaining_s: float | None = None
+    step_starts_s: tuple[float, ...] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON values."""
+        values = asdict(self)
+        if self.step_starts_s is not None:
+            values["step_starts_s"] = list(self.step_starts_s)
+        return values
+
+
+@dataclass(frozen=True)
+class Estimates:
+    """Per-frame estimates of a whole trial, as arrays (NaN where the tracker cannot tell)."""
+
+    steps: np.ndarray
+    confidence: np.ndarray
+    step_remaining_s: np.ndarray
+    task_remaining_s: np.ndarray
 
 
 class Tracker(ABC):
@@ -40,16 +78,39 @@ class Tracker(ABC):
     name: ClassVar[str]
     #: False for reference decoders that look at the whole trial; they only support :meth:`predict`.
     online: ClassVar[bool] = True
-    #: Attributes that make up the per-trial state, restored by :meth:`set_state`.
+    #: True for trackers whose :meth:`estimate` fills confidence and remaining times.
+    forecasts: ClassVar[bool] = False
+    #: Attributes that make up the per-trial state, restored by :meth:`set_state` (``step_`` always is).
     state_fields: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, fitted: FittedTask) -> None:
         self.fitted = fitted
         self.task = fitted.task
         self.dt = 1.0 / fitted.task.fps
+        self._n_actions = fitted.task.n_actions
+        self._soft_shape = (fitted.task.n_actions,)
+        self.step_ = 0
 
-    def fit(self, trials: Sequence[Trial]) -> Tracker:
-        """Learn from training trials; trackers without learned parts need nothing."""
+    @classmethod
+    def input_key(cls, source: InputSource) -> Hashable | None:
+        """What of the input source :meth:`fit` depends on; None when the fit ignores the source.
+
+        A benchmark fits one tracker per split and distinct key, so a tracker that learns the
+        recognizer's errors is fitted once per recognizer (or noise level), the others once.
+        """
+        return None
+
+    def fit(
+        self,
+        trials: Sequence[Trial],
+        validation: Sequence[Trial] = (),
+        source: InputSource | None = None,
+    ) -> Tracker:
+        """Learn from training trials (and choose settings on ``validation``) under the input ``source``.
+
+        Trackers without learned parts need nothing. ``source`` gives the observations the tracker
+        will be fed (simulated noise, a recognizer's outputs) for any trial, training trials included.
+        """
         return self
 
     @abstractmethod
@@ -58,28 +119,93 @@ class Tracker(ABC):
 
     @abstractmethod
     def update(self, observation: Observation) -> int:
-        """Take the next frame's observation and return the current step index."""
+        """Take the next frame's observation, set ``step_`` and return the current step index.
+
+        A hard observation must be an action index of the task, a soft one a finite vector of
+        ``n_actions`` values (an array, list or tuple); anything else raises a :class:`DataError`.
+        """
+
+    def estimate(self) -> Estimate:
+        """What the tracker knows after the latest frame: at least the current step."""
+        return Estimate(int(self.step_))
 
     def predict(self, observations: np.ndarray) -> np.ndarray:
         """Step estimate at every frame of a whole trial, fed one frame at a time from a reset."""
-        observations = check_observations(self.task, observations)
         self.reset()
-        return np.fromiter((self.update(o) for o in observations), dtype=np.int64, count=len(observations))
+        return np.fromiter(map(self.update, _frames(self.task, observations)), np.int64, len(observations))
+
+    def predict_estimates(self, observations: np.ndarray) -> Estimates:
+        """Every frame's :class:`Estimate` of a whole trial, from a reset, as arrays."""
+        self.reset()
+        rows = []
+        for observation in _frames(self.task, observations):
+            self.update(observation)
+            e = self.estimate()
+            rows.append((e.step, *(math.nan if v is None else v for v in
+                                   (e.confidence, e.step_remaining_s, e.task_remaining_s))))
+        table = np.array(rows, dtype=float).reshape(-1, 4)
+        return Estimates(table[:, 0].astype(np.int64), table[:, 1], table[:, 2], table[:, 3])
 
     def get_state(self) -> dict[str, Any]:
         """The per-trial state as JSON-serialisable values."""
-        return {f: _to_plain(getattr(self, f)) for f in self.state_fields}
+        return {f: _to_plain(getattr(self, f)) for f in ("step_", *self.state_fields)}
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state returned by :meth:`get_state`."""
-        missing = set(self.state_fields) - set(state)
+        fields = ("step_", *self.state_fields)
+        missing = set(fields) - set(state)
         if missing:
-            raise ValueError(f"{self.name} state lacks {sorted(missing)}")
-        for f in self.state_fields:
+            raise DataError(f"{self.name}: state lacks {sorted(missing)}")
+        for f in fields:
             current = getattr(self, f, None)
             value = state[f]
             # Copies, so that the tracker never shares mutable state with the caller's snapshot.
             setattr(self, f, np.array(value, dtype=current.dtype) if isinstance(current, np.ndarray) else deepcopy(value))
+
+    def _observation(self, observation: Observation, nan_check: bool = True) -> int | np.ndarray:
+        """The observation as an ``int`` action index or a float vector of the task's size, checked.
+
+        ``nan_check=False`` leaves out the test for NaN values of a soft vector's fast path, for a
+        tracker whose own arithmetic turns a NaN into an error at no cost.
+        """
+        if type(observation) is int and 0 <= observation < self._n_actions:
+            return observation
+        if (
+            type(observation) is np.ndarray
+            and observation.shape == self._soft_shape
+            and (not nan_check or math.isfinite(observation.dot(observation)))
+        ):
+            return observation
+        return self._checked(observation)
+
+    def _checked(self, observation: Any) -> int | np.ndarray:
+        """A valid observation as an ``int`` or a float64 vector; else a one-line DataError."""
+        n = self._n_actions
+        if isinstance(observation, (int, np.integer)) and not isinstance(observation, (bool, np.bool_)):
+            if 0 <= observation < n:
+                return int(observation)
+            raise DataError(
+                f"{self.name}: observation {int(observation)} is not an action index of task "
+                f"{self.task.name!r} (expected 0..{n - 1}; map dataset class ids with Task.action_index)"
+            )
+        vector = np.asarray(observation, dtype=np.float64) if isinstance(observation, (list, tuple, np.ndarray)) else None
+        if vector is None or vector.shape != (n,):
+            shape = "a vector of shape " + str(vector.shape) if vector is not None else type(observation).__name__
+            raise DataError(
+                f"{self.name}: observation is {shape}, expected an action index 0..{n - 1} or "
+                f"{n} probabilities (task {self.task.name!r})"
+            )
+        if not math.isfinite(vector.dot(vector)):
+            raise DataError(f"{self.name}: soft observation holds NaN or infinite values: {vector.tolist()}")
+        return vector
+
+
+def _frames(task, observations: np.ndarray) -> list:
+    """A whole trial's observations, checked at once, as per-frame ints or float64 vectors."""
+    observations = check_observations(task, observations)
+    if observations.ndim == 1:
+        return observations.tolist()
+    return list(np.asarray(observations, dtype=np.float64))
 
 
 def _to_plain(value: Any) -> Any:

@@ -13,7 +13,7 @@ from scipy.stats import norm
 
 from stagetrack.durations import FittedTask
 from stagetrack.errors import DataError
-from stagetrack.trackers.base import Observation, Tracker, hard
+from stagetrack.trackers.base import Observation, Tracker
 
 # The rules only ask whether the last three observations agree, so a run is counted up to three.
 CONFIRMING_FRAMES = 3
@@ -41,7 +41,26 @@ class _RuleTracker(Tracker):
         self.run_length_ = 0
 
     def _observe(self, observation: Observation) -> int:
-        action = hard(observation)
+        """Check the observation, reduce it to an action index and count its run of equal frames.
+
+        A soft observation counts as its most probable action. The common cases are checked
+        inline, for speed; anything else goes through the full check and comes back converted.
+        """
+        if type(observation) is int and 0 <= observation < self._n_actions:
+            action = observation
+        else:
+            action = NO_ACTION
+            try:
+                if observation.shape == self._soft_shape:
+                    most_probable = observation.argmax()
+                    # argmax stops at the first NaN, so a NaN anywhere is the value found here.
+                    value = observation.item(most_probable)
+                    if value == value:
+                        action = int(most_probable)
+            except AttributeError:
+                pass
+            if action == NO_ACTION:
+                return self._observe(self._checked(observation))
         if action == self.last_action_:
             self.run_length_ = min(self.run_length_ + 1, CONFIRMING_FRAMES)
         else:
@@ -64,7 +83,7 @@ class Baseline(_RuleTracker):
     """
 
     name = "baseline"
-    state_fields = ("step_", "time_left_", "last_action_", "run_length_")
+    state_fields = ("time_left_", "last_action_", "run_length_")
 
     def __init__(self, fitted: FittedTask) -> None:
         super().__init__(fitted)
@@ -105,7 +124,7 @@ class BaselineProb(_RuleTracker):
     """
 
     name = "baseline-prob"
-    state_fields = ("step_", "time_in_step_", "started_", "last_action_", "run_length_")
+    state_fields = ("time_in_step_", "started_", "last_action_", "run_length_")
 
     def __init__(self, fitted: FittedTask, threshold: float = 0.9) -> None:
         super().__init__(fitted)

@@ -18,7 +18,7 @@ from stagetrack.durations import FittedTask
 from stagetrack.errors import DataError
 from stagetrack.observations import check_observations
 from stagetrack.task import Task
-from stagetrack.trackers.base import Observation, Tracker
+from stagetrack.trackers.base import Estimate, Observation, Tracker
 
 
 def transition_matrix(n_steps: int, jumps: tuple[float, ...]) -> np.ndarray:
@@ -95,7 +95,9 @@ class HMMFilter(_FixedHMM):
 
     def update(self, observation: Observation) -> int:
         """Fold one frame's observation into the filtered posterior; return its most probable step."""
-        if isinstance(observation, np.ndarray) and observation.ndim == 1:
+        # A NaN in a soft observation makes the total NaN, which is rejected below.
+        observation = self._observation(observation, nan_check=False)
+        if isinstance(observation, np.ndarray):
             likelihood = self._emissions @ observation
         else:
             likelihood = self._likelihood_of_action[observation]
@@ -103,10 +105,19 @@ class HMMFilter(_FixedHMM):
         joint = prior * likelihood
         total = joint.sum()
         if not total > 0.0:
-            raise DataError(f"{self.name}: observation {observation!r} has no probability mass over the task's actions")
+            raise DataError(
+                f"{self.name}: soft observation holds NaN values or no probability mass over the task's "
+                f"actions: {np.asarray(observation).tolist()}"
+            )
         self.posterior_ = joint / total
         self.n_frames_ += 1
-        return int(self.posterior_.argmax())
+        self.step_ = int(self.posterior_.argmax())
+        return self.step_
+
+    def estimate(self) -> Estimate:
+        """The most probable step and its filtered probability."""
+        step = int(self.posterior_.argmax())
+        return Estimate(step, confidence=float(self.posterior_[step]))
 
 
 class HMMViterbi(_FixedHMM):

@@ -11,7 +11,7 @@ import torch
 from stagetrack.durations import FittedTask
 from stagetrack.errors import DataError
 from stagetrack.nn.networks import RecurrentNet
-from stagetrack.nn.tracker import NeuralTracker
+from stagetrack.trackers.neural import NeuralTracker
 from stagetrack.nn.training import masked_cross_entropy
 from stagetrack.nn.windows import Series, Windows, window_frames
 from stagetrack.observations import add_noise
@@ -27,9 +27,9 @@ class TaskLSTM(NeuralTracker):
     input (the action of its ground-truth step) with a fraction ``noise`` of frames replaced by
     another action (drawn once per fit), cut into ``window_s`` windows every ``stride_s``;
     cross-entropy against the ground-truth step at every frame; Adam. See
-    :mod:`stagetrack.nn.tracker` for the inference modes. Parameters and their defaults (the
+    :mod:`stagetrack.trackers.neural` for the inference modes. Parameters and their defaults (the
     paper's: 2 × 50 LSTM units, FC 50, 5 s windows every 1 s, 20 % noise, 15 epochs, batch 128,
-    Adam lr 0.001) are those of :class:`~stagetrack.nn.tracker.NeuralTracker`.
+    Adam lr 0.001) are those of :class:`~stagetrack.trackers.neural.NeuralTracker`.
 
     Learned attributes: ``model_`` (the network), ``history_`` (training loss per epoch),
     ``train_names_``, ``validation_`` (frame accuracy on validation trials, if given).

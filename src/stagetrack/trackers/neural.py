@@ -26,7 +26,7 @@ from stagetrack.nn.networks import FrameRunner, RecurrentNet, state_from_lists, 
 from stagetrack.nn.store import sidecar_path
 from stagetrack.nn.training import train_network
 from stagetrack.nn.windows import Windows, window_frames
-from stagetrack.observations import simulated_input
+from stagetrack.observations import InputSource, simulated_input
 from stagetrack.trackers.base import Observation, Tracker
 from stagetrack.trial import Trial
 
@@ -161,7 +161,9 @@ class NeuralTracker(Tracker):
 
     # -- fitting ------------------------------------------------------------------------------------
 
-    def fit(self, trials: Sequence[Trial], validation: Sequence[Trial] | None = None) -> NeuralTracker:
+    def fit(
+        self, trials: Sequence[Trial], validation: Sequence[Trial] = (), source: InputSource | None = None
+    ) -> NeuralTracker:
         """Train the network; with ``validation`` trials, also measure its frame accuracy on them."""
         # A fixed order makes the training depend on the set of trials only.
         selected = sorted(self.training_trials(trials), key=lambda t: (t.task.name, t.name))
@@ -206,12 +208,13 @@ class NeuralTracker(Tracker):
     def update(self, observation: Observation) -> int:
         """Feed one frame; return the current step."""
         with torch.inference_mode():
-            x = self._features(self._checked(observation))
+            x = self._features(self._observation(observation))
             if self.inference == "stream":
                 logits, self._lstm_state = self._runner.step(x, self._lstm_state)
             else:
                 logits = self._runner.window(self._push(x))
-            return self._step_from(logits)
+            self.step_ = self._step_from(logits)
+            return self.step_
 
     def _push(self, x: torch.Tensor) -> torch.Tensor:
         """Append one frame to the window, dropping the oldest once it is full; the frames held."""
@@ -222,23 +225,6 @@ class NeuralTracker(Tracker):
             self._window[:, :-1] = self._window[:, 1:].clone()
             self._window[:, -1] = x
         return self._window[:, : self._n_windowed]
-
-    def _checked(self, observation: Observation) -> int | np.ndarray:
-        """A hard observation as an int, a soft one as a float32 vector; else a clear error."""
-        n = self.task.n_actions
-        if isinstance(observation, np.ndarray) and observation.ndim == 1:
-            if len(observation) != n:
-                raise DataError(
-                    f"{self.name}: soft observation has {len(observation)} values, "
-                    f"expected {n} (task {self.task.name})"
-                )
-            return observation.astype(np.float32, copy=False)
-        action = int(observation)
-        if not 0 <= action < n:
-            raise DataError(
-                f"{self.name}: observation {action} is not an action index of task {self.task.name} (0..{n - 1})"
-            )
-        return action
 
     # Per-trial state as plain nested lists, for get_state/set_state.
 
