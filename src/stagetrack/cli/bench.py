@@ -1,0 +1,111 @@
+"""Benchmark commands: ``bench noise``, ``bench har`` and ``reproduce``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from stagetrack.cli.common import (
+    ConfigOption,
+    DataOption,
+    JobsOption,
+    MethodsOption,
+    ModelsOption,
+    OutOption,
+    SplitOption,
+    SplitSeedsOption,
+    TasksOption,
+    command_line,
+    console,
+    csv_list,
+    reports_data_errors,
+)
+
+bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks in the layout of the paper's tables.")
+
+
+def _bench(kind: str, config_file: Optional[Path], **options) -> Path:
+    from stagetrack.config import load_config
+    from stagetrack.experiments import run_benchmark
+    from stagetrack.run_folder import write_run
+
+    config = load_config(config_file, kind=kind, **options)
+    result = run_benchmark(config)
+    folder = write_run(result, config, command_line())
+    for note in result.notes:
+        console.print(f"  {note}", highlight=False)
+    console.print(f"[green]wrote[/green] {folder}", highlight=False)
+    print((folder / "table.md").read_text())
+    return folder
+
+
+@bench_app.command("noise")
+@reports_data_errors
+def bench_noise(
+    data: DataOption = None,
+    split: SplitOption = None,
+    split_seeds: SplitSeedsOption = None,
+    methods: MethodsOption = None,
+    tasks: TasksOption = None,
+    noise: Annotated[Optional[str], typer.Option("--noise", help="comma-separated noise levels")] = None,
+    seeds: Annotated[Optional[int], typer.Option("--seeds", help="noise seeds per level")] = None,
+    out: OutOption = None,
+    config: ConfigOption = None,
+    models: ModelsOption = None,
+    jobs: JobsOption = None,
+) -> None:
+    """Every tracker on the test trials, fed the ideal input with simulated recognition noise."""
+    _bench(
+        "noise", config, data=data, split=split, split_seeds=split_seeds, methods=csv_list(methods),
+        tasks=csv_list(tasks), noise=csv_list(noise, float), seeds=seeds, out=out,
+        models_dir=models, n_jobs=jobs,
+    )
+
+
+@bench_app.command("har")
+@reports_data_errors
+def bench_har(
+    data: DataOption = None,
+    predictions: Annotated[
+        Optional[str], typer.Option("--predictions", help="recognizer outputs (default stgcn; hcn, i3d_rgb_dev3, ...)")
+    ] = None,
+    soft: Annotated[
+        Optional[bool], typer.Option("--soft/--top1", help="feed probability vectors (.probs.npz) or top-1 (default)")
+    ] = None,
+    split: SplitOption = None,
+    split_seeds: SplitSeedsOption = None,
+    methods: MethodsOption = None,
+    tasks: TasksOption = None,
+    out: OutOption = None,
+    config: ConfigOption = None,
+    models: ModelsOption = None,
+    jobs: JobsOption = None,
+) -> None:
+    """Every tracker on the test trials, fed a real recognizer's per-frame outputs."""
+    _bench(
+        "har", config, data=data, predictions=predictions, soft=soft, split=split, split_seeds=split_seeds,
+        methods=csv_list(methods), tasks=csv_list(tasks), out=out,
+        models_dir=models, n_jobs=jobs,
+    )
+
+
+@reports_data_errors
+def reproduce(
+    data: DataOption = None,
+    out: Annotated[Path, typer.Option("--out", help="folder for both runs")] = Path("runs/reproduce"),
+    split_seeds: SplitSeedsOption = 1,
+    methods: MethodsOption = None,
+    jobs: JobsOption = None,
+) -> None:
+    """The paper's experiments: the noise benchmark, and the HAR benchmark where outputs exist."""
+    from stagetrack.datasets import open_data
+
+    # One models folder for both runs: the networks trained for the noise run serve the HAR run.
+    common = dict(data=data, split_seeds=split_seeds, methods=csv_list(methods), n_jobs=jobs, models_dir=out / "models")
+    _bench("noise", None, out=out / "noise", **common)
+    if data is not None and "stgcn" in open_data(data).recognizer_names():
+        _bench("har", None, out=out / "har-stgcn", predictions="stgcn", **common)
+    else:
+        console.print("no recognizer outputs in the data: HAR benchmark skipped (give --data with IKEA ASM)")
