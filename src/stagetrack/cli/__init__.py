@@ -6,6 +6,7 @@ import typer
 
 from stagetrack.cli.bench import bench_app, reproduce
 from stagetrack.cli.data import data_app, tasks_app
+from stagetrack.cli.live import replay, serve, state
 from stagetrack.cli.train import train
 
 app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False, help=__doc__)
@@ -14,3 +15,5 @@ app.add_typer(data_app, name="data")
 app.add_typer(tasks_app, name="tasks")
 app.command()(reproduce)
 app.command()(train)
+for live_command in (serve, replay, state):
+    app.command()(live_command)

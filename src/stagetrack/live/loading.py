@@ -1,0 +1,81 @@
+"""A station's tracker from its :class:`~stagetrack.live.config.TrackerSpec`: fitted file, saved model or start-up fit.
+
+The same registry and the same classes as the benchmarks (:func:`stagetrack.trackers.tracker_class`):
+a method whose class has a class method ``load(path, fitted, **params)`` (the neural trackers, and
+any later tracker that saves itself the same way) is loaded from ``model``; any other is built from
+the fitted durations and, with ``train_data``, fitted on that folder's trials at start-up.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+from collections.abc import Iterable
+
+from stagetrack.datasets import open_data
+from stagetrack.durations import FittedTask, fit_durations
+from stagetrack.errors import DataError
+from stagetrack.live.config import TrackerSpec
+from stagetrack.task import load_task
+from stagetrack.trackers import Tracker, tracker_class
+from stagetrack.trial import Trial
+
+log = logging.getLogger(__name__)
+
+
+def build_tracker(spec: TrackerSpec) -> Tracker:
+    """A ready tracker (reset, at step 0) as ``spec`` describes; a DataError naming what is wrong."""
+    cls = tracker_class(spec.method)
+    if not cls.online:
+        raise DataError(f"method {spec.method!r} is an offline decoder (it needs the whole trial); it cannot run live")
+    trials = _training_trials(spec)
+    fitted = _fitted_task(spec, trials)
+    if spec.model is not None:
+        if not callable(getattr(cls, "load", None)):
+            raise DataError(f"{spec.model}: method {spec.method!r} has no saved models; drop 'model'")
+        tracker = cls.load(spec.model, fitted, **spec.params)
+    else:
+        tracker = cls(fitted, **spec.params)
+        if trials:
+            log.info("fitting %s on %d trials of %s", spec.method, len(trials), spec.train_data)
+            tracker.fit(trials)
+    try:
+        tracker.reset()
+    except DataError as error:
+        raise DataError(f"method {spec.method!r}: {error}; give 'model' (a saved network) or 'train_data'") from error
+    return tracker
+
+
+def build_trackers(specs: dict[str, TrackerSpec]) -> dict[str, Tracker]:
+    """One tracker per station; stations with equal specs share one fit and get copies of it."""
+    built: dict[str, Tracker] = {}
+    trackers = {}
+    for station, spec in specs.items():
+        key = spec.key()
+        if key not in built:
+            built[key] = build_tracker(spec)
+        trackers[station] = copy.deepcopy(built[key])
+    return trackers
+
+
+def _training_trials(spec: TrackerSpec) -> list[Trial]:
+    if spec.train_data is None:
+        return []
+    trials = open_data(spec.train_data).trials()
+    unknown = set(spec.exclude) - {t.name for t in trials}
+    if unknown:
+        raise DataError(f"{spec.train_data}: 'exclude' names trials that are not there: {sorted(unknown)}")
+    return [t for t in trials if t.name not in spec.exclude]
+
+
+def _fitted_task(spec: TrackerSpec, trials: Iterable[Trial]) -> FittedTask:
+    if spec.fitted is not None:
+        fitted = FittedTask.load(spec.fitted)
+        if spec.task is not None and load_task(spec.task).name != fitted.task.name:
+            raise DataError(f"{spec.fitted}: fitted for task {fitted.task.name!r}, but the station's task is {spec.task!r}")
+        return fitted
+    task = load_task(spec.task)
+    own = [t for t in trials if t.task.name == task.name]
+    if not own:
+        raise DataError(f"{spec.train_data}: no trials of task {task.name!r} to fit step durations on")
+    return fit_durations(task, own)

@@ -1,0 +1,92 @@
+"""Replay a recorded trial into a live service, frame by frame, at real or accelerated speed.
+
+A recording is a trial and its per-frame observations: a real trial's released recognizer outputs
+(:meth:`~stagetrack.datasets.DataFolder.recognizer`) or simulated input, of a real or a synthetic
+trial. Each frame becomes one :class:`~stagetrack.live.schema.ObsMessage` on
+``stagetrack/<station>/obs``: hard observations as the task's class ids, soft ones as probability
+vectors over the task's actions.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stagetrack.datasets import open_data
+from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
+from stagetrack.errors import DataError
+from stagetrack.live.schema import ObsMessage, obs_key
+from stagetrack.observations import SimulatedNoise
+from stagetrack.trial import Trial
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A trial and the observations to replay: ``(frames,)`` action indices or ``(frames, n_actions)`` probabilities."""
+
+    trial: Trial
+    observations: np.ndarray
+    source: str
+
+    def messages(self, start: float | None = None) -> Iterator[ObsMessage]:
+        """One message per frame; timestamps from ``start`` at the trial's fps (``None``: left at 0, set on sending)."""
+        task = self.trial.task
+        for frame, observation in enumerate(self.observations):
+            timestamp = 0.0 if start is None else start + frame / self.trial.fps
+            if np.ndim(observation) == 0:
+                yield ObsMessage(timestamp=timestamp, frame=frame, action=task.action_ids[int(observation)], trial=self.trial.name)
+            else:
+                yield ObsMessage(timestamp=timestamp, frame=frame, probs=observation.tolist(), trial=self.trial.name)
+
+
+def recorded_trial(data: Path, trial_name: str, predictions: str | None, soft: bool = False, noise: float | None = None) -> Recording:
+    """A real trial of ``data`` with its recognizer outputs (``predictions``) or simulated input at ``noise``."""
+    folder = open_data(data)
+    trials = {t.name: t for t in folder.trials()}
+    if trial_name not in trials:
+        raise DataError(f"{data}: no trial {trial_name!r}; e.g. {', '.join(sorted(trials)[:3])}")
+    trial = trials[trial_name]
+    if noise is not None:
+        return Recording(trial, SimulatedNoise(noise).observations(trial), f"simulated input, noise {noise}")
+    outputs = folder.recognizer(predictions or "stgcn", [trial], soft)
+    return Recording(trial, outputs.observations(trial), f"recognizer {outputs.label}")
+
+
+def synthetic_recording(task: str, seed: int = 0, noise: float = 0.1) -> Recording:
+    """A synthetic trial of a built-in task (labelled ``synthetic/...``) with simulated input at ``noise``."""
+    profiles = builtin_profiles()
+    if task not in profiles:
+        raise DataError(f"no synthetic profile for task {task!r}: expected one of {', '.join(sorted(profiles))}")
+    trial = synthetic_trials(profiles[task], 1, seed)[0]
+    return Recording(trial, SimulatedNoise(noise, seed).observations(trial), f"synthetic trial, simulated input, noise {noise}")
+
+
+def replay(session, station: str, recording: Recording, speed: float = 1.0, start_frame: int = 0, frames: int | None = None) -> int:
+    """Publish the recording's frames ``start_frame ..`` to the station at ``speed`` × real time (0: no pacing).
+
+    Each message is stamped with the time it is sent. Returns the number of frames sent.
+    """
+    import zenoh
+
+    publisher = session.declare_publisher(obs_key(station), congestion_control=zenoh.CongestionControl.BLOCK)
+    period = 0.0 if speed == 0 else 1.0 / (recording.trial.fps * speed)
+    begin = time.monotonic()
+    sent = 0
+    try:
+        for message in recording.messages():
+            if message.frame < start_frame:
+                continue
+            if frames is not None and sent >= frames:
+                break
+            delay = begin + sent * period - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            publisher.put(message.model_copy(update={"timestamp": time.time()}).model_dump_json(exclude_none=True))
+            sent += 1
+    finally:
+        publisher.undeclare()
+    return sent

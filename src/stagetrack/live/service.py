@@ -1,0 +1,274 @@
+"""The live service: stations' trackers behind Zenoh, one process for many stations.
+
+For every station it serves, the service subscribes to ``stagetrack/<station>/obs``, feeds each
+observation to the station's tracker, and publishes ``stagetrack/<station>/state`` when the step
+changes (or after every frame) and, for every station, at a fixed rate; it answers queries on the
+state key and holds a liveliness token ``stagetrack/<station>/alive``. Which stations a process
+serves is given by a key expression (``select``), so that several processes share a plant's
+stations. Bad messages are counted and logged, never fatal. With a ``state_dir`` each station's
+snapshot is written at the publishing rate and on shutdown, and read back on start.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from stagetrack.errors import DataError
+from stagetrack.live.config import ServeConfig
+from stagetrack.live.loading import build_trackers
+from stagetrack.live.schema import PREFIX, StateMessage, alive_key, obs_key, parse_obs, state_key, station_of
+from stagetrack.live.station import Station, read_snapshot, write_snapshot
+from stagetrack.trackers import Tracker
+
+log = logging.getLogger(__name__)
+
+#: Seconds to wait for other services' liveliness tokens when checking that no station is served twice.
+LIVELINESS_CHECK_S = 0.5
+#: Log the first few problems of each kind, then one in this many, so that a flood cannot flood the log.
+LOG_EVERY = 1000
+LOG_FIRST = 10
+
+
+def stats_key(service_id: str) -> str:
+    """Key expression of a service's counters (a verbatim chunk: ``stagetrack/*/...`` never matches it)."""
+    return f"{PREFIX}/@stats/{service_id}"
+
+
+class Service:
+    """Serve the stations of ``config`` (``trackers``: prebuilt trackers by station, else built from the config)."""
+
+    def __init__(self, config: ServeConfig, trackers: dict[str, Tracker] | None = None) -> None:
+        self.config = config
+        if trackers is None:
+            trackers = build_trackers({s.name: config.tracker_spec(s) for s in config.stations})
+        every_frame = config.publish == "frame"
+        self.stations = {s.name: Station(s.name, trackers[s.name], every_frame) for s in config.stations}
+        self.counts: Counter[str] = Counter()
+        self._counts_lock = threading.Lock()
+        #: Called with every published state (the ROS 2 bridge listens here).
+        self.listeners: list[Callable[[StateMessage], None]] = []
+        self._stopping = threading.Event()
+        self._closed = False
+        self._session = None
+        self._ticker: threading.Thread | None = None
+        self._extras: list[Any] = []
+
+    # -- life cycle --------------------------------------------------------------------------------
+
+    def start(self) -> Service:
+        """Join Zenoh, resume from snapshots, declare everything and start publishing."""
+        import zenoh
+
+        self._check_selected()
+        resumed = self._restore()
+        self._session = zenoh.open(self.config.zenoh.zenoh_config())
+        self.service_id = str(self._session.zid())
+        self._check_not_served_elsewhere()
+        self._publishers = {name: self._session.declare_publisher(state_key(name)) for name in self.stations}
+        self._declared = [
+            self._session.declare_queryable(state_key(name), self._answer(station), complete=True)
+            for name, station in self.stations.items()
+        ]
+        self._declared += [self._session.liveliness().declare_token(alive_key(name)) for name in self.stations]
+        self._declared.append(self._session.declare_queryable(stats_key(self.service_id), self._answer_stats))
+        self._subscriber = self._session.declare_subscriber(obs_key(self.config.select), self._on_sample)
+        self._start_extras()
+        for name in resumed:
+            self._send(self.stations[name].publish("resume"))
+        self._ticker = threading.Thread(target=self._tick, name="stagetrack-ticker", daemon=True)
+        self._ticker.start()
+        log.info("serving %d stations (%s) as %s", len(self.stations), ", ".join(self.stations), self.service_id)
+        return self
+
+    def stop(self) -> None:
+        """Stop taking observations, publish and snapshot every station's final state, leave Zenoh."""
+        if self._session is None or self._closed:
+            return
+        self._stopping.set()
+        if self._ticker is not None:
+            self._ticker.join()
+        self._subscriber.undeclare()
+        self._closed = True
+        for station in self.stations.values():
+            self._send(station.publish("final"))
+        self._write_snapshots(only_dirty=False)
+        for extra in reversed(self._extras):
+            extra.close()
+        for entity in self._declared:
+            entity.undeclare()
+        self._session.close()
+        log.info("stopped; counts %s", dict(self.counts))
+
+    def __enter__(self) -> Service:
+        return self.start()
+
+    def __exit__(self, *exc_info) -> None:
+        self.stop()
+
+    def _start_extras(self) -> None:
+        if self.config.dashboard:
+            from stagetrack.live.dashboard import DashboardServer
+
+            self._extras.append(DashboardServer(self, self.config.dashboard).start())
+        if self.config.ros:
+            from stagetrack.live.ros import RosBridge
+
+            bridge = RosBridge(list(self.stations))
+            self.listeners.append(bridge.publish)
+            self._extras.append(bridge)
+
+    # -- input -------------------------------------------------------------------------------------
+
+    def _on_sample(self, sample) -> None:
+        # A Zenoh callback: it must never raise, whatever arrives.
+        try:
+            self._take(str(sample.key_expr), sample.payload.to_bytes())
+        except Exception:  # noqa: BLE001 - a bug in one message must not stop the service
+            self._problem("error", "unexpected error on %s", str(sample.key_expr), exc_info=True)
+
+    def _count(self, kind: str) -> int:
+        # Zenoh calls back from several threads; += on a Counter is not atomic.
+        with self._counts_lock:
+            self.counts[kind] += 1
+            return self.counts[kind]
+
+    def _take(self, key: str, payload: bytes) -> None:
+        self._count("received")
+        name = station_of(key)
+        station = self.stations.get(name)
+        if station is None:
+            self._problem("unknown_station", "%s: station %r is not served here (serving %s)", key, name, ", ".join(self.stations))
+            return
+        if self._closed:
+            self._count("after_stop")
+            return
+        try:
+            message = parse_obs(payload, key)
+        except DataError as error:
+            with station.lock:
+                station.counts["malformed"] += 1
+            self._problem("malformed", "%s", error)
+            return
+        try:
+            state = station.observe(message)
+        except DataError as error:
+            self._problem("invalid", "%s frame %d: %s", key, message.frame, error)
+            return
+        if state is not None:
+            self._send(state)
+
+    def _problem(self, kind: str, text: str, *args, exc_info: bool = False) -> None:
+        """Count a bad message and log it, the first few of each kind and then one in ``LOG_EVERY``."""
+        n = self._count(kind)
+        if n <= LOG_FIRST or n % LOG_EVERY == 0:
+            log.warning(f"[{kind} #{n}] {text}", *args, exc_info=exc_info)
+
+    # -- output ------------------------------------------------------------------------------------
+
+    def _send(self, state: StateMessage) -> None:
+        self._publishers[state.station].put(state.model_dump_json())
+        self._count("published")
+        for listener in self.listeners:
+            listener(state)
+
+    def _answer(self, station: Station) -> Callable:
+        def reply(query) -> None:
+            query.reply(state_key(station.name), station.current().model_dump_json())
+
+        return reply
+
+    def _answer_stats(self, query) -> None:
+        query.reply(stats_key(self.service_id), json.dumps(self.stats()))
+
+    def stats(self) -> dict[str, Any]:
+        """The service's counters and every station's."""
+        return {
+            "service": self.service_id,
+            "counts": self._copy(self.counts, self._counts_lock),
+            "stations": {name: self._copy(s.counts, s.lock) for name, s in self.stations.items()},
+        }
+
+    @staticmethod
+    def _copy(counts: Counter, lock: threading.Lock) -> dict[str, int]:
+        with lock:
+            return dict(counts)
+
+    def _tick(self) -> None:
+        period = 1.0 / self.config.rate_hz
+        while not self._stopping.wait(period):
+            for station in self.stations.values():
+                stale = station.check_stale(self.config.stale_after_s)
+                if stale is not None:
+                    log.warning("station %s is stale: no observation for %.1f s", station.name, self.config.stale_after_s)
+                self._send(stale or station.publish("rate"))
+            self._write_snapshots(only_dirty=True)
+
+    # -- snapshots and checks ----------------------------------------------------------------------
+
+    def _snapshot_path(self, station: str) -> Path:
+        return self.config.state_dir / f"{station}.json"
+
+    def _write_snapshots(self, only_dirty: bool) -> None:
+        if self.config.state_dir is None:
+            return
+        self.config.state_dir.mkdir(parents=True, exist_ok=True)
+        for name, station in self.stations.items():
+            if station.dirty or not only_dirty:
+                write_snapshot(self._snapshot_path(name), station.snapshot())
+
+    def _restore(self) -> list[str]:
+        """Resume every station that has a snapshot in ``state_dir``; the names of those resumed."""
+        if self.config.state_dir is None:
+            return []
+        resumed = []
+        for name, station in self.stations.items():
+            path = self._snapshot_path(name)
+            if path.exists():
+                station.restore(read_snapshot(path), str(path))
+                log.info("station %s resumed at step %d, frame %s", name, station.tracker.step_, station.frame)
+                resumed.append(name)
+        return resumed
+
+    def _check_selected(self) -> None:
+        import zenoh
+
+        try:
+            selected = zenoh.KeyExpr(obs_key(self.config.select))
+        except zenoh.ZError as error:
+            raise DataError(f"select {self.config.select!r}: not a key expression chunk ({error})") from None
+        outside = [name for name in self.stations if not selected.intersects(obs_key(name))]
+        if outside:
+            raise DataError(f"select {self.config.select!r} does not match stations {outside}; serve them elsewhere")
+
+    def _check_not_served_elsewhere(self) -> None:
+        """Refuse to serve a station whose liveliness token another process already holds."""
+        replies = self._session.liveliness().get(alive_key(self.config.select), timeout=LIVELINESS_CHECK_S)
+        taken = sorted({station_of(str(r.ok.key_expr)) for r in replies if r.ok is not None} & set(self.stations))
+        if taken:
+            self._session.close()
+            raise DataError(f"stations {taken} are already served by another stagetrack service")
+
+
+def wait_for_states(session, stations: list[str], timeout_s: float) -> dict[str, StateMessage]:
+    """Query the current state of ``stations`` until each has answered or ``timeout_s`` has passed."""
+    import zenoh
+
+    from stagetrack.live.schema import parse_state
+
+    found: dict[str, StateMessage] = {}
+    deadline = time.monotonic() + timeout_s
+    while len(found) < len(stations) and time.monotonic() < deadline:
+        for name in (s for s in stations if s not in found):
+            for reply in session.get(state_key(name), target=zenoh.QueryTarget.ALL, timeout=0.5):
+                if reply.ok is not None:
+                    found[name] = parse_state(reply.ok.payload.to_bytes(), state_key(name))
+        if len(found) < len(stations):
+            time.sleep(0.05)
+    return found
