@@ -134,7 +134,6 @@ def replay(
                   f"at {recording.trial.fps:g} fps × {speed:g}) to station {station}", highlight=False)
     with zenoh.open(settings.zenoh_config()) as session:
         subscriber = session.declare_subscriber(f"stagetrack/{station}/state", _print_state)
-        time.sleep(0.3)  # let the peers discover each other before the first frame
         sent = play(session, station, recording, speed)
         time.sleep(max(linger, 0.5) if service else 0.5)
         subscriber.undeclare()

@@ -65,14 +65,20 @@ def synthetic_recording(task: str, seed: int = 0, noise: float = 0.1) -> Recordi
     return Recording(trial, SimulatedNoise(noise, seed).observations(trial), f"synthetic trial, simulated input, noise {noise}")
 
 
-def replay(session, station: str, recording: Recording, speed: float = 1.0, start_frame: int = 0, frames: int | None = None) -> int:
+def replay(
+    session, station: str, recording: Recording, speed: float = 1.0, start_frame: int = 0, frames: int | None = None,
+    wait_s: float = 10.0,
+) -> int:
     """Publish the recording's frames ``start_frame ..`` to the station at ``speed`` × real time (0: no pacing).
 
-    Each message is stamped with the time it is sent. Returns the number of frames sent.
+    Waits up to ``wait_s`` seconds for a service to subscribe to the station (Zenoh sends nothing
+    to a key nobody subscribes to). Each message is stamped with the time it is sent. Returns the
+    number of frames sent.
     """
     import zenoh
 
     publisher = session.declare_publisher(obs_key(station), congestion_control=zenoh.CongestionControl.BLOCK)
+    wait_for_subscriber(publisher, wait_s)
     period = 0.0 if speed == 0 else 1.0 / (recording.trial.fps * speed)
     begin = time.monotonic()
     sent = 0
@@ -90,3 +96,12 @@ def replay(session, station: str, recording: Recording, speed: float = 1.0, star
     finally:
         publisher.undeclare()
     return sent
+
+
+def wait_for_subscriber(publisher, timeout_s: float) -> None:
+    """Return once a subscriber matches the publisher; a DataError after ``timeout_s`` seconds."""
+    deadline = time.monotonic() + timeout_s
+    while not publisher.matching_status:
+        if time.monotonic() > deadline:
+            raise DataError(f"{publisher.key_expr}: no service subscribes after {timeout_s:g} s (check --connect / --listen)")
+        time.sleep(0.02)

@@ -46,10 +46,11 @@ class Service:
 
     def __init__(self, config: ServeConfig, trackers: dict[str, Tracker] | None = None) -> None:
         self.config = config
+        served = selected_stations(config)
         if trackers is None:
-            trackers = build_trackers({s.name: config.tracker_spec(s) for s in config.stations})
+            trackers = build_trackers({s.name: config.tracker_spec(s) for s in served})
         every_frame = config.publish == "frame"
-        self.stations = {s.name: Station(s.name, trackers[s.name], every_frame) for s in config.stations}
+        self.stations = {s.name: Station(s.name, trackers[s.name], every_frame) for s in served}
         self.counts: Counter[str] = Counter()
         self._counts_lock = threading.Lock()
         #: Called with every published state (the ROS 2 bridge listens here).
@@ -66,7 +67,6 @@ class Service:
         """Join Zenoh, resume from snapshots, declare everything and start publishing."""
         import zenoh
 
-        self._check_selected()
         resumed = self._restore()
         self._session = zenoh.open(self.config.zenoh.zenoh_config())
         self.service_id = str(self._session.zid())
@@ -76,9 +76,10 @@ class Service:
             self._session.declare_queryable(state_key(name), self._answer(station), complete=True)
             for name, station in self.stations.items()
         ]
-        self._declared += [self._session.liveliness().declare_token(alive_key(name)) for name in self.stations]
         self._declared.append(self._session.declare_queryable(stats_key(self.service_id), self._answer_stats))
         self._subscriber = self._session.declare_subscriber(obs_key(self.config.select), self._on_sample)
+        # Tokens last: a client that sees a station alive finds its subscriber and queryable declared.
+        self._declared += [self._session.liveliness().declare_token(alive_key(name)) for name in self.stations]
         self._start_extras()
         for name in resumed:
             self._send(self.stations[name].publish("resume"))
@@ -236,17 +237,6 @@ class Service:
                 resumed.append(name)
         return resumed
 
-    def _check_selected(self) -> None:
-        import zenoh
-
-        try:
-            selected = zenoh.KeyExpr(obs_key(self.config.select))
-        except zenoh.ZError as error:
-            raise DataError(f"select {self.config.select!r}: not a key expression chunk ({error})") from None
-        outside = [name for name in self.stations if not selected.intersects(obs_key(name))]
-        if outside:
-            raise DataError(f"select {self.config.select!r} does not match stations {outside}; serve them elsewhere")
-
     def _check_not_served_elsewhere(self) -> None:
         """Refuse to serve a station whose liveliness token another process already holds."""
         replies = self._session.liveliness().get(alive_key(self.config.select), timeout=LIVELINESS_CHECK_S)
@@ -254,6 +244,20 @@ class Service:
         if taken:
             self._session.close()
             raise DataError(f"stations {taken} are already served by another stagetrack service")
+
+
+def selected_stations(config: ServeConfig) -> list:
+    """The stations of the configuration that match its ``select`` key expression (all, by default)."""
+    import zenoh
+
+    try:
+        selected = zenoh.KeyExpr(obs_key(config.select))
+    except zenoh.ZError as error:
+        raise DataError(f"select {config.select!r}: not a key expression chunk ({error})") from None
+    served = [s for s in config.stations if selected.intersects(obs_key(s.name))]
+    if not served:
+        raise DataError(f"select {config.select!r} matches none of the stations {[s.name for s in config.stations]}")
+    return served
 
 
 def wait_for_states(session, stations: list[str], timeout_s: float) -> dict[str, StateMessage]:

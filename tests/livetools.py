@@ -1,0 +1,108 @@
+"""Helpers of the live tests: loopback Zenoh sessions without multicast scouting, bounded waits, service processes."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+zenoh = pytest.importorskip("zenoh", reason="the live extra (eclipse-zenoh) is not installed")
+
+from stagetrack.cli.live import free_port  # noqa: E402
+from stagetrack.live.config import ZenohSettings  # noqa: E402
+from stagetrack.live.schema import StateMessage, alive_key, parse_state  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def endpoint() -> str:
+    """A fresh loopback endpoint: tests never meet through multicast scouting."""
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
+def network(listen: list[str] = (), connect: list[str] = ()) -> dict:
+    """Zenoh settings of a loopback-only peer, as a configuration dict."""
+    return {"listen": list(listen), "connect": list(connect), "scouting": False}
+
+
+@contextmanager
+def client(*connect: str):
+    """A Zenoh session connected to the given endpoints only."""
+    session = zenoh.open(ZenohSettings.model_validate(network(connect=connect)).zenoh_config())
+    try:
+        yield session
+    finally:
+        session.close()
+
+
+def wait_until(condition: Callable[[], bool], timeout_s: float = 10.0, what: str = "condition") -> None:
+    """Poll ``condition`` until it holds; fail the test after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out after {timeout_s} s waiting for {what}")
+        time.sleep(0.02)
+
+
+def wait_alive(session, station: str, timeout_s: float = 15.0) -> None:
+    """Wait until a service holds the station's liveliness token."""
+    wait_until(lambda: any(r.ok is not None for r in session.liveliness().get(alive_key(station), timeout=0.5)),
+               timeout_s, f"station {station} to be alive")
+
+
+class StateLog:
+    """Collects the validated state messages of a key expression."""
+
+    def __init__(self, session, key: str = "stagetrack/*/state") -> None:
+        self.states: list[StateMessage] = []
+        self._subscriber = session.declare_subscriber(key, lambda s: self.states.append(
+            parse_state(s.payload.to_bytes(), str(s.key_expr))))
+
+    def of(self, station: str, *reasons: str) -> list[StateMessage]:
+        """The station's states (of the given reasons), in publication order."""
+        found = [s for s in list(self.states) if s.station == station and (not reasons or s.reason in reasons)]
+        return sorted(found, key=lambda s: s.seq)
+
+    def has(self, station: str, frame: int, *reasons: str) -> bool:
+        """True once a state of the station at ``frame`` (of the given reasons) has arrived."""
+        return any(s.frame == frame for s in self.of(station, *reasons))
+
+
+def steps_per_frame(changes: list[StateMessage], frames: range) -> np.ndarray:
+    """The step at each of ``frames`` from the states published on each change: a step holds until the next one."""
+    ordered = [s for s in changes if s.frame is not None]
+    published = np.searchsorted([s.frame for s in ordered], list(frames), side="right") - 1
+    assert published.min() >= 0, "no state was published at or before the first frame"
+    return np.array([ordered[i].step for i in published])
+
+
+@contextmanager
+def service_process(*args: str, timeout_s: float = 20.0):
+    """``stagetrack serve ARGS`` in a child process; stopped with SIGTERM (then killed) on leaving."""
+    env = os.environ | {"PYTHONUNBUFFERED": "1"}
+    process = subprocess.Popen([str(Path(sys.executable).parent / "stagetrack"), "serve", *args], cwd=REPO, env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        yield process
+    finally:
+        stop(process, timeout_s)
+
+
+def stop(process: subprocess.Popen, timeout_s: float = 20.0) -> tuple[str, str]:
+    """SIGTERM, wait (kill after ``timeout_s``); the process's output."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+    try:
+        out, err = process.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        out, err = process.communicate()
+    return out, err

@@ -1,0 +1,128 @@
+"""The service over loopback Zenoh, in this process: a real IKEA ASM trial end to end, bad messages, queries, staleness."""
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+from livetools import StateLog, client, endpoint, network, steps_per_frame, wait_alive, wait_until, zenoh
+from stagetrack.datasets import open_data
+from stagetrack.durations import fit_durations
+from stagetrack.live.config import ServeConfig
+from stagetrack.live.replay import Recording, replay
+from stagetrack.live.service import Service, wait_for_states
+from stagetrack.trackers import make_tracker
+
+pytestmark = pytest.mark.live
+
+
+@pytest.fixture(scope="module")
+def side_tables(shared_data):
+    """Real Lack Side Table trials of IKEA ASM with the released ST-GCN's top-1 and probabilities."""
+    folder = open_data(shared_data)
+    trials = folder.trials(["lack_side_table"])
+    return trials, folder.recognizer("stgcn", trials), folder.recognizer("stgcn", trials, soft=True)
+
+
+def serve(stations, trackers, **settings):
+    where = endpoint()
+    config = ServeConfig.model_validate({"stations": [{"name": s} for s in stations], "zenoh": network(listen=[where])} | settings)
+    return Service(config, trackers), where
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("method, soft, publish", [("baseline-prob", False, "change"), ("hmm", True, "frame")])
+def test_published_steps_equal_predict_frame_for_frame(side_tables, method, soft, publish):
+    trials, hard, probs = side_tables
+    trial, train = trials[0], trials[1:]
+    observations = (probs if soft else hard).observations(trial)
+    tracker = make_tracker(method, fit_durations(trial.task, train)).fit(train)
+    expected = tracker.predict_estimates(observations)
+    service, where = serve(["s1"], {"s1": tracker}, publish=publish)
+    with service, client(where) as session:
+        log = StateLog(session)
+        wait_alive(session, "s1")
+        assert replay(session, "s1", Recording(trial, observations, "stgcn"), speed=0) == trial.n_frames
+        last = trial.n_frames - 1
+        wait_until(lambda: log.has("s1", last), what="a state of the last frame")
+        published = log.of("s1", publish)
+    if publish == "frame":
+        assert [s.frame for s in published] == list(range(trial.n_frames))
+        assert [s.step for s in published] == expected.steps.tolist()
+        np.testing.assert_allclose([s.confidence for s in published], expected.confidence)
+    else:
+        assert np.array_equal(steps_per_frame(published, range(trial.n_frames)), expected.steps)
+    assert {s.tracker for s in published} == {method} and published[-1].step_name == trial.task.step_name(expected.steps[-1])
+    assert [s.seq for s in published] == sorted({s.seq for s in published})
+
+
+def test_bad_messages_are_counted_and_never_stop_the_service(side_tables):
+    trials = side_tables[0]
+    fitted = fit_durations(trials[0].task, trials)
+    service, where = serve(["s1", "s2"], {s: make_tracker("hmm", fitted) for s in ("s1", "s2")})
+    n_actions = fitted.task.n_actions
+    good = lambda frame, **extra: json.dumps({"timestamp": time.time(), "frame": frame, "action": 0} | extra)  # noqa: E731
+    with service, client(where) as session:
+        wait_alive(session, "s2")
+        sent = [
+            ("s1", b"{not json"),
+            ("s1", b'{"timestamp": 1.0, "frame": 2}'),
+            ("s1", json.dumps({"timestamp": 1.0, "frame": 0, "probs": [0.5, 0.5]})),
+            ("nobody", good(0)),
+            ("s1", good(5)),
+            ("s1", good(5)),
+            ("s1", good(3)),
+            ("s2", json.dumps({"timestamp": 1.0, "frame": 0, "probs": [1.0 / n_actions] * n_actions})),
+            ("s1", good(6)),
+        ]
+        publisher = {}
+        for station, payload in sent:
+            if station not in publisher:
+                publisher[station] = session.declare_publisher(f"stagetrack/{station}/obs")
+                wait_until(lambda: station == "nobody" or publisher[station].matching_status, what="a subscriber")
+            publisher[station].put(payload)
+        wait_until(lambda: service.stats()["stations"]["s1"].get("processed") == 2, what="the last good frame")
+        states = wait_for_states(session, ["s1", "s2"], timeout_s=5)
+        replies = list(session.get("stagetrack/@stats/*", timeout=2))
+    counts = json.loads(replies[0].ok.payload.to_bytes())
+    assert counts["counts"]["malformed"] == 2 and counts["counts"]["unknown_station"] == 1 and counts["counts"]["invalid"] == 1
+    s1 = counts["stations"]["s1"]
+    assert (s1["duplicate"], s1["out_of_order"], s1["invalid"], s1["malformed"], s1["processed"]) == (1, 1, 1, 2, 2)
+    assert states["s1"].frame == 6 and states["s1"].reason == "query" and states["s2"].frame == 0
+
+
+def test_silent_station_is_reported_stale_and_fresh_again(side_tables):
+    trials = side_tables[0]
+    fitted = fit_durations(trials[0].task, trials)
+    service, where = serve(["s1"], {"s1": make_tracker("baseline", fitted)}, stale_after_s=0.3, rate_hz=20)
+    with service, client(where) as session:
+        log = StateLog(session)
+        wait_alive(session, "s1")
+        publisher = session.declare_publisher("stagetrack/s1/obs")
+        wait_until(lambda: publisher.matching_status, what="the service's subscriber")
+        publisher.put(json.dumps({"timestamp": time.time(), "frame": 0, "action": 0}))
+        wait_until(lambda: log.has("s1", 0, "change"), what="the first state")
+        wait_until(lambda: log.of("s1", "stale"), what="a stale state")
+        assert all(s.stale for s in log.of("s1", "rate") if s.seq > log.of("s1", "stale")[0].seq)
+        publisher.put(json.dumps({"timestamp": time.time(), "frame": 1, "action": 0}))
+        wait_until(lambda: log.has("s1", 1, "change"), what="the state after the pause")
+        assert not log.of("s1", "change")[-1].stale
+
+
+def test_shutdown_publishes_the_final_state_of_every_station(side_tables):
+    trials = side_tables[0]
+    fitted = fit_durations(trials[0].task, trials)
+    service, where = serve(["s1", "s2"], {s: make_tracker("baseline", fitted) for s in ("s1", "s2")}, rate_hz=0.5)
+    with client(where) as session:
+        service.start()
+        log = StateLog(session)
+        wait_alive(session, "s2")
+        publisher = session.declare_publisher("stagetrack/s1/obs", congestion_control=zenoh.CongestionControl.BLOCK)
+        wait_until(lambda: publisher.matching_status, what="the service's subscriber")
+        for frame in range(200):
+            publisher.put(json.dumps({"timestamp": time.time(), "frame": frame, "action": 0}))
+        wait_until(lambda: service.stats()["stations"]["s1"].get("processed") == 200, what="every frame")
+        service.stop()
+        wait_until(lambda: len(log.of("s1", "final")) == 1 and len(log.of("s2", "final")) == 1, what="the final states")
+    assert log.of("s1", "final")[0].frame == 199 and log.of("s2", "final")[0].frame is None
