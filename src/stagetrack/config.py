@@ -47,6 +47,7 @@ class BenchConfig(BaseModel):
     ha4m_split: str = "split1"
     models_dir: Path | None = None
     n_jobs: int = -1
+    scheduler: str | None = Field(default=None, description="Dask scheduler address; None: local processes")
     out: Path | None = Field(default=None, description="run folder; default runs/noise or runs/har-<predictions>")
 
     @field_validator("methods")

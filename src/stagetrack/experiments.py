@@ -29,6 +29,7 @@ from stagetrack.durations import FittedTask, fit_durations
 from stagetrack.errors import DataError
 from stagetrack.metrics import confusion, trial_metrics
 from stagetrack.observations import InputSource, SimulatedNoise
+from stagetrack.scaleout import cluster_backend
 from stagetrack.splits import Split, split_tasks
 from stagetrack.trackers import Tracker, make_tracker, tracker_class
 from stagetrack.trial import Trial
@@ -82,7 +83,8 @@ def run_benchmark(config: BenchConfig, progress: bool = True) -> BenchResult:
     notes = [f"trials: {len(trials)} from {where}"]
     conditions = input_conditions(config, folder, trials, notes)
     jobs = list(_jobs(config, trials, conditions, notes))
-    outputs = _run_parallel(jobs, config.n_jobs, progress)
+    with cluster_backend(config.scheduler):
+        outputs = _run_parallel(jobs, config.n_jobs, progress)
     result = _collect(outputs, config.methods, "synthetic" if config.data is None else None, notes)
     result.fitted = {(j.split_seed, j.trial.task.name): _any_tracker(j.trackers).fitted for j in jobs}
     return result

@@ -23,6 +23,9 @@ from stagetrack.cli.common import (
     reports_data_errors,
 )
 
+SchedulerOption = Annotated[
+    Optional[str], typer.Option("--scheduler", help="run the sweep on the Dask scheduler at ADDRESS (e.g. tcp://host:8786)")
+]
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks in the layout of the paper's tables.")
 
 
@@ -55,12 +58,13 @@ def bench_noise(
     config: ConfigOption = None,
     models: ModelsOption = None,
     jobs: JobsOption = None,
+    scheduler: SchedulerOption = None,
 ) -> None:
     """Every tracker on the test trials, fed the ideal input with simulated recognition noise."""
     _bench(
         "noise", config, data=data, split=split, split_seeds=split_seeds, methods=csv_list(methods),
         tasks=csv_list(tasks), noise=csv_list(noise, float), seeds=seeds, out=out,
-        models_dir=models, n_jobs=jobs,
+        models_dir=models, n_jobs=jobs, scheduler=scheduler,
     )
 
 
@@ -82,12 +86,13 @@ def bench_har(
     config: ConfigOption = None,
     models: ModelsOption = None,
     jobs: JobsOption = None,
+    scheduler: SchedulerOption = None,
 ) -> None:
     """Every tracker on the test trials, fed a real recognizer's per-frame outputs."""
     _bench(
         "har", config, data=data, predictions=predictions, soft=soft, split=split, split_seeds=split_seeds,
         methods=csv_list(methods), tasks=csv_list(tasks), out=out,
-        models_dir=models, n_jobs=jobs,
+        models_dir=models, n_jobs=jobs, scheduler=scheduler,
     )
 
 

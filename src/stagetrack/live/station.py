@@ -60,6 +60,8 @@ class Station:
         self.obs_timestamp: float | None = None
         self.action: int | None = None
         self.recent.clear()
+        # The first frame of a trial, or after a resume, is always published.
+        self._announce = True
 
     # -- input ------------------------------------------------------------------------------------
 
@@ -94,7 +96,8 @@ class Station:
             was_stale, self.stale = self.stale, False
             if self.publish_every_frame:
                 return self._publish("frame")
-            if self.tracker.step_ != previous or self.frames == 1 or was_stale:
+            if self.tracker.step_ != previous or self._announce or was_stale:
+                self._announce = False
                 return self._publish("change")
             return None
 
@@ -206,6 +209,7 @@ class Station:
                 self.tracker.set_state(snapshot["tracker_state"])
                 self.seq, self.trial, self.frame = snapshot["seq"], snapshot["trial"], snapshot["frame"]
                 self.frames, self.obs_timestamp, self.action = snapshot["frames"], snapshot["obs_timestamp"], snapshot["action"]
+                self._announce = True
             except (KeyError, TypeError, ValueError) as error:
                 raise DataError(f"{where}: snapshot cannot be restored ({type(error).__name__}: {error})") from error
 
