@@ -5,26 +5,12 @@ import json
 import numpy as np
 import pytest
 
-from livetools import StateLog, client, endpoint, service_process, steps_per_frame, stop, wait_alive, wait_until
-from stagetrack.datasets import open_data
-from stagetrack.durations import fit_durations
+from livetools import StateLog, client, endpoint, service_process, steps_per_frame, stop, tv_bench, wait_alive, wait_until  # noqa: F401
 from stagetrack.live.replay import Recording, replay
 from stagetrack.live.service import wait_for_states
 from stagetrack.trackers import make_tracker
 
 pytestmark = [pytest.mark.live, pytest.mark.realdata]
-
-
-@pytest.fixture(scope="module")
-def tv_bench(shared_data, tmp_path_factory):
-    """A real Lack TV Bench trial with the released ST-GCN's top-1, and durations fitted on the other trials."""
-    folder = open_data(shared_data)
-    trials = folder.trials(["lack_tv_bench"])
-    trial, train = trials[0], trials[1:]
-    fitted_path = tmp_path_factory.mktemp("fitted") / "lack_tv_bench.json"
-    fitted = fit_durations(trial.task, train)
-    fitted.save(fitted_path)
-    return trial, folder.recognizer("stgcn", [trial]).observations(trial), fitted, fitted_path
 
 
 def test_restarted_service_resumes_each_station_at_its_step(tv_bench, tmp_path):
