@@ -14,7 +14,8 @@ $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet "$(TORCH)"
-	$(BIN)/python -m pip install --quiet -e ".[nn,test]"
+	$(BIN)/python -m pip install --quiet -e ".[nn,test,live,browser,dask]"
+	$(BIN)/python -m pip install --quiet -e ".[ros]" || echo "the ROS 2 wheels do not install here: the ROS 2 test will skip"
 	touch $@
 
 reproduce: setup

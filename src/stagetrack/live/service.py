@@ -121,7 +121,7 @@ class Service:
         if self.config.ros:
             from stagetrack.live.ros import RosBridge
 
-            bridge = RosBridge(list(self.stations))
+            bridge = RosBridge(list(self.stations), node_name=f"stagetrack_{self.service_id[:8]}")
             self.listeners.append(bridge.publish)
             self._extras.append(bridge)
 
