@@ -77,10 +77,10 @@ class Service:
             for name, station in self.stations.items()
         ]
         self._declared.append(self._session.declare_queryable(stats_key(self.service_id), self._answer_stats))
-        self._subscriber = self._session.declare_subscriber(obs_key(self.config.select), self._on_sample)
-        # Tokens last: a client that sees a station alive finds its subscriber and queryable declared.
-        self._declared += [self._session.liveliness().declare_token(alive_key(name)) for name in self.stations]
         self._start_extras()
+        self._subscriber = self._session.declare_subscriber(obs_key(self.config.select), self._on_sample)
+        # Tokens last: a client that sees a station alive finds everything else declared and running.
+        self._declared += [self._session.liveliness().declare_token(alive_key(name)) for name in self.stations]
         for name in resumed:
             self._send(self.stations[name].publish("resume"))
         self._ticker = threading.Thread(target=self._tick, name="stagetrack-ticker", daemon=True)
