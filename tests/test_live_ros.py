@@ -46,7 +46,7 @@ def test_a_late_ros_subscriber_gets_the_latest_state(private_ros_domain):
         service.listeners.append(published.append)
         wait_alive(session, "cell_1")
         publisher = session.declare_publisher("stagetrack/cell_1/obs", congestion_control=zenoh.CongestionControl.BLOCK)
-        wait_until(lambda: publisher.matching_status, what="the service's subscriber")
+        wait_until(lambda: publisher.matching_status.matching, what="the service's subscriber")
         for frame, action in enumerate(trials[0].ideal_actions[:400]):
             publisher.put(json.dumps({"timestamp": time.time(), "frame": frame, "action": ids[action]}))
         wait_until(lambda: service.stats()["stations"]["cell_1"].get("processed") == 400, what="every frame")

@@ -80,7 +80,7 @@ def test_bad_messages_are_counted_and_never_stop_the_service(side_tables):
         for station, payload in sent:
             if station not in publisher:
                 publisher[station] = session.declare_publisher(f"stagetrack/{station}/obs")
-                wait_until(lambda: station == "nobody" or publisher[station].matching_status, what="a subscriber")
+                wait_until(lambda: station == "nobody" or publisher[station].matching_status.matching, what="a subscriber")
             publisher[station].put(payload)
         wait_until(lambda: service.stats()["stations"]["s1"].get("processed") == 2, what="the last good frame")
         states = wait_for_states(session, ["s1", "s2"], timeout_s=5)
@@ -100,7 +100,7 @@ def test_silent_station_is_reported_stale_and_fresh_again(side_tables):
         log = StateLog(session)
         wait_alive(session, "s1")
         publisher = session.declare_publisher("stagetrack/s1/obs")
-        wait_until(lambda: publisher.matching_status, what="the service's subscriber")
+        wait_until(lambda: publisher.matching_status.matching, what="the service's subscriber")
         publisher.put(json.dumps({"timestamp": time.time(), "frame": 0, "action": 0}))
         wait_until(lambda: log.has("s1", 0, "change"), what="the first state")
         wait_until(lambda: log.of("s1", "stale"), what="a stale state")
@@ -119,7 +119,7 @@ def test_shutdown_publishes_the_final_state_of_every_station(side_tables):
         log = StateLog(session)
         wait_alive(session, "s2")
         publisher = session.declare_publisher("stagetrack/s1/obs", congestion_control=zenoh.CongestionControl.BLOCK)
-        wait_until(lambda: publisher.matching_status, what="the service's subscriber")
+        wait_until(lambda: publisher.matching_status.matching, what="the service's subscriber")
         for frame in range(200):
             publisher.put(json.dumps({"timestamp": time.time(), "frame": frame, "action": 0}))
         wait_until(lambda: service.stats()["stations"]["s1"].get("processed") == 200, what="every frame")

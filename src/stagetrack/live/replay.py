@@ -77,7 +77,7 @@ def replay(
     """
     import zenoh
 
-    publisher = session.declare_publisher(obs_key(station), congestion_control=zenoh.CongestionControl.BLOCK)
+    publisher = session.declare_publisher(obs_key(station), congestion_control=zenoh.CongestionControl.BLOCK, express=True)
     wait_for_subscriber(publisher, wait_s)
     period = 0.0 if speed == 0 else 1.0 / (recording.trial.fps * speed)
     begin = time.monotonic()
@@ -101,7 +101,7 @@ def replay(
 def wait_for_subscriber(publisher, timeout_s: float) -> None:
     """Return once a subscriber matches the publisher; a DataError after ``timeout_s`` seconds."""
     deadline = time.monotonic() + timeout_s
-    while not publisher.matching_status:
+    while not publisher.matching_status.matching:
         if time.monotonic() > deadline:
             raise DataError(f"{publisher.key_expr}: no service subscribes after {timeout_s:g} s (check --connect / --listen)")
         time.sleep(0.02)

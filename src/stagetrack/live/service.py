@@ -68,17 +68,26 @@ class Service:
         import zenoh
 
         resumed = self._restore()
+        # Zenoh's own log (RUST_LOG=warn for more): errors only by default.
+        zenoh.init_log_from_env_or("error")
         self._session = zenoh.open(self.config.zenoh.zenoh_config())
         self.service_id = str(self._session.zid())
         self._check_not_served_elsewhere()
-        self._publishers = {name: self._session.declare_publisher(state_key(name)) for name in self.stations}
+        # Express: a state goes out at once instead of waiting to be batched with others. Block: a
+        # subscriber that cannot keep up slows the service down instead of missing a change of step.
+        self._publishers = {
+            name: self._session.declare_publisher(state_key(name), express=True, congestion_control=zenoh.CongestionControl.BLOCK)
+            for name in self.stations
+        }
         self._declared = [
             self._session.declare_queryable(state_key(name), self._answer(station), complete=True)
             for name, station in self.stations.items()
         ]
         self._declared.append(self._session.declare_queryable(stats_key(self.service_id), self._answer_stats))
         self._start_extras()
-        self._subscriber = self._session.declare_subscriber(obs_key(self.config.select), self._on_sample)
+        # A direct callback runs on Zenoh's receiving thread: no hop through a queue and a Python thread.
+        direct = zenoh.handlers.Callback(self._on_sample, indirect=False)
+        self._subscriber = self._session.declare_subscriber(obs_key(self.config.select), direct)
         # Tokens last: a client that sees a station alive finds everything else declared and running.
         self._declared += [self._session.liveliness().declare_token(alive_key(name)) for name in self.stations]
         for name in resumed:

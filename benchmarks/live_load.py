@@ -1,0 +1,235 @@
+"""Load test of the live service on loopback: N stations × R observations/s for D seconds through one process.
+
+    python benchmarks/live_load.py [--stations 200] [--rate 30] [--duration 60] [--methods baseline-prob]
+    python benchmarks/live_load.py --find-max [--methods baseline,baseline-prob,hmm,task-lstm,action-lstm]
+
+A ``stagetrack serve`` child process serves the stations (``--publish frame``: one state per
+observation, so that every observation's latency is seen); this process publishes every
+station's observations at the rate (the frames of synthetic HA4M gear-train trials, labelled
+synthetic, 10 % simulated noise; a new trial id at the end of each trial) and subscribes to every
+state. Measured: observations sent and taken by the service (none may be lost), states
+received, the latency from an observation's send time to its state's arrival (p50, p99; the
+target is 10 ms at p99), the throughput, and the CPU time of the service process (percent of one
+core). ``--find-max`` runs ``--probe-duration`` second loads at growing station counts and
+reports, per tracker, the largest count that meets the targets. Everything runs on 127.0.0.1, in
+bounded time; the service is stopped at the end of each run. Prints Markdown tables; ``--out``
+also writes the figures as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from stagetrack.cli.live import free_port
+from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
+from stagetrack.durations import fit_durations
+from stagetrack.live.config import ZenohSettings
+from stagetrack.live.replay import wait_for_subscriber
+from stagetrack.observations import SimulatedNoise
+from stagetrack.trackers import make_tracker
+
+TASK = "ha4m_gear_train"
+P99_TARGET_MS = 10.0
+#: A count passes when the service takes this share of the target rate and loses nothing.
+RATE_SHARE = 0.99
+# Speed does not depend on how well a network learned: one epoch is enough to time it.
+FIT_PARAMS = {"task-lstm": {"epochs": 1}, "action-lstm": {"epochs": 1}}
+SERVICE_START_S = 120.0
+DRAIN_S = 5.0
+MAX_STATIONS = 3200
+
+
+def tracker_files(method: str, folder: Path) -> dict:
+    """The tracker section of the service's configuration: fitted durations, and a saved network where needed."""
+    trials = synthetic_trials(builtin_profiles()[TASK], 10, seed=7)
+    fitted = fit_durations(trials[0].task, trials)
+    fitted_path = folder / "fitted.json"
+    fitted.save(fitted_path)
+    spec = {"method": method, "fitted": str(fitted_path)}
+    tracker = make_tracker(method, fitted, **FIT_PARAMS.get(method, {}))
+    if hasattr(tracker, "save"):
+        spec["model"] = str(tracker.fit(trials).save(folder / f"{method}.pt"))
+    return spec
+
+
+def observation_stream(n: int) -> list[tuple[str, int]]:
+    """(trial name, class id) of every frame of ``n`` synthetic trials with simulated noise, one trial after another."""
+    trials = synthetic_trials(builtin_profiles()[TASK], n, seed=11)
+    ids = trials[0].task.action_ids
+    return [(t.name, ids[a]) for t in trials for a in SimulatedNoise(0.1, 0).observations(t)]
+
+
+class Run:
+    """One load run: the service process, the publishers, the state subscriber and the counts."""
+
+    def __init__(self, method: str, n_stations: int, rate: float, duration: float, folder: Path) -> None:
+        self.method, self.n, self.rate, self.duration = method, n_stations, rate, duration
+        self.stations = [f"s{i:04d}" for i in range(n_stations)]
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        config = {
+            "tracker": tracker_files(method, folder),
+            "stations": [{"name": s} for s in self.stations],
+            "zenoh": {"listen": [self.endpoint], "scouting": False},
+            "publish": "frame",
+            "rate_hz": 1.0,
+            "stale_after_s": 30.0,
+        }
+        self.config_path = folder / f"plant-{method}-{n_stations}.yaml"
+        self.config_path.write_text(json.dumps(config))
+        self.latencies: list[float] = []
+        self.lock = threading.Lock()
+        self.states = 0
+
+    def on_state(self, sample) -> None:
+        arrived = time.time()
+        state = json.loads(sample.payload.to_bytes())
+        if state["reason"] == "frame":
+            with self.lock:
+                self.states += 1
+                self.latencies.append(arrived - state["obs_timestamp"])
+
+    def execute(self) -> dict:
+        """Start the service, load it, stop it; the figures."""
+        stagetrack = str(Path(sys.executable).parent / "stagetrack")
+        service = subprocess.Popen([stagetrack, "serve", "--config", str(self.config_path)], stderr=subprocess.PIPE, text=True)
+        settings = ZenohSettings(connect=[self.endpoint], scouting=False)
+        try:
+            with zenoh.open(settings.zenoh_config()) as session:
+                subscriber = session.declare_subscriber("stagetrack/*/state", zenoh.handlers.Callback(self.on_state, indirect=False))
+                publishers = [session.declare_publisher(f"stagetrack/{s}/obs", congestion_control=zenoh.CongestionControl.BLOCK,
+                                                        express=True) for s in self.stations]
+                for publisher in publishers:
+                    wait_for_subscriber(publisher, SERVICE_START_S)
+                cpu_before = process_cpu_s(service.pid)
+                sent, elapsed = self.load(publishers)
+                cpu = process_cpu_s(service.pid) - cpu_before
+                deadline = time.monotonic() + DRAIN_S
+                while self.states < sent and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                replies = list(session.get("stagetrack/@stats/*", timeout=5))
+                stats = json.loads(replies[0].ok.payload.to_bytes())
+                subscriber.undeclare()
+        finally:
+            service.send_signal(signal.SIGTERM)
+            try:
+                service.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                service.kill()
+        processed = sum(s.get("processed", 0) for s in stats["stations"].values())
+        latency_ms = 1000 * np.array(self.latencies)
+        return {
+            "method": self.method, "stations": self.n, "rate_per_station": self.rate, "duration_s": round(elapsed, 2),
+            "sent": sent, "processed": processed, "lost": sent - processed, "states": self.states,
+            "throughput_per_s": round(processed / elapsed, 1),
+            "p50_ms": round(float(np.percentile(latency_ms, 50)), 2), "p99_ms": round(float(np.percentile(latency_ms, 99)), 2),
+            "max_ms": round(float(latency_ms.max()), 2),
+            "service_cpu_percent": round(100 * cpu / elapsed, 1),
+            "bad_messages": {k: v for k, v in stats["counts"].items() if k not in ("received", "published")},
+            "station_counts": dict(sum((Counter(c) for c in stats["stations"].values()), Counter())),
+        }
+
+    def load(self, publishers: list) -> tuple[int, float]:
+        """Publish every station's next frame at every tick of the rate, for the duration; frames sent and seconds."""
+        stream = observation_stream(12)
+        # The stations' cameras are not synchronised: station i sends at its own phase i / n of the period.
+        period, ticks = 1.0 / self.rate, int(round(self.duration * self.rate))
+        sent, begin = 0, time.monotonic()
+        for tick in range(ticks):
+            for i, publisher in enumerate(publishers):
+                delay = begin + (tick + i / self.n) * period - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                # Each station walks the trials from its own offset, so that the stations differ.
+                trial, action = stream[(tick + 97 * i) % len(stream)]
+                publisher.put(json.dumps({"timestamp": time.time(), "frame": tick, "action": action, "trial": trial}))
+                sent += 1
+        return sent, time.monotonic() - begin
+
+
+def process_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def passes(result: dict) -> bool:
+    """No observation lost, p99 within the target, and the target rate reached."""
+    target = result["stations"] * result["rate_per_station"]
+    return result["lost"] == 0 and result["p99_ms"] <= P99_TARGET_MS and result["throughput_per_s"] >= RATE_SHARE * target
+
+
+def find_max(method: str, rate: float, duration: float, start: int, folder: Path) -> tuple[int, list[dict]]:
+    """The largest station count that passes, doubling from ``start`` and then bisecting once."""
+    results, best, n, failed = [], 0, start, None
+    while n <= MAX_STATIONS:
+        result = Run(method, n, rate, duration, folder).execute()
+        results.append(result)
+        print(json.dumps(result), flush=True)
+        if not passes(result):
+            failed = n
+            break
+        best, n = n, 2 * n
+    if failed is not None and best:
+        middle = (best + failed) // 2
+        result = Run(method, middle, rate, duration, folder).execute()
+        results.append(result)
+        print(json.dumps(result), flush=True)
+        best = middle if passes(result) else best
+    return best, results
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--stations", type=int, default=200)
+    parser.add_argument("--rate", type=float, default=30.0, help="observations per second and station")
+    parser.add_argument("--duration", type=float, default=60.0, help="seconds of load")
+    parser.add_argument("--methods", default="baseline-prob", help="comma-separated trackers")
+    parser.add_argument("--find-max", action="store_true", help="search the largest station count per tracker")
+    parser.add_argument("--probe-duration", type=float, default=10.0, help="seconds per run of --find-max")
+    parser.add_argument("--out", type=Path, help="also write the figures as JSON here")
+    args = parser.parse_args()
+    print(f"$ python benchmarks/live_load.py {shlex.join(sys.argv[1:])}")
+    figures: dict = {"command": sys.argv, "runs": [], "max_stations": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        for method in args.methods.split(","):
+            if args.find_max:
+                best, runs = find_max(method, args.rate, args.probe_duration, 100, Path(tmp))
+                figures["max_stations"][method] = best
+                figures["runs"] += runs
+            else:
+                result = Run(method, args.stations, args.rate, args.duration, Path(tmp)).execute()
+                figures["runs"].append(result)
+                print(json.dumps(result), flush=True)
+    print_tables(figures)
+    if args.out:
+        args.out.write_text(json.dumps(figures, indent=2) + "\n")
+
+
+def print_tables(figures: dict) -> None:
+    print("\n| tracker | stations × obs/s | seconds | sent | lost | throughput (obs/s) | p50 (ms) | p99 (ms) | service CPU (% of a core) |")
+    print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for r in figures["runs"]:
+        print(f"| {r['method']} | {r['stations']} × {r['rate_per_station']:g} | {r['duration_s']:.0f} | {r['sent']:,} | {r['lost']} "
+              f"| {r['throughput_per_s']:,.0f} | {r['p50_ms']:.2f} | {r['p99_ms']:.2f} | {r['service_cpu_percent']:.0f} |")
+    if figures["max_stations"]:
+        print("\n| tracker | largest station count at 30 obs/s, p99 ≤ 10 ms, none lost |\n| --- | ---: |")
+        for method, best in figures["max_stations"].items():
+            print(f"| {method} | {best:,} |")
+
+
+if __name__ == "__main__":
+    main()
