@@ -26,9 +26,8 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
+import multiprocessing
 import time
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -73,13 +72,41 @@ def observation_stream(n: int) -> list[tuple[str, int]]:
     return [(t.name, ids[a]) for t in trials for a in SimulatedNoise(0.1, 0).observations(t)]
 
 
+def receive_states(endpoint: str, n_stations: int, expected: int, ready, done, out: str) -> None:
+    """In a process of its own: record every ``frame`` state's latency until ``expected`` arrived or ``done`` is set.
+
+    ``ready`` is set once every station's state has arrived (the routes stand). Latency is the arrival
+    time minus the observation's timestamp, both ``time.time()`` of this machine.
+    """
+    latencies, seen = [], set()
+
+    def on_state(sample) -> None:
+        arrived = time.time()
+        state = json.loads(sample.payload.to_bytes())
+        if state["reason"] == "frame":
+            latencies.append(arrived - state["obs_timestamp"])
+        elif len(seen) < n_stations:
+            seen.add(state["station"])
+            if len(seen) == n_stations:
+                ready.set()
+
+    settings = ZenohSettings(connect=[endpoint], scouting=False)
+    with zenoh.open(settings.zenoh_config()) as session:
+        subscriber = session.declare_subscriber("stagetrack/*/state", zenoh.handlers.Callback(on_state, indirect=False))
+        while not done.wait(0.05) and len(latencies) < expected:
+            pass
+        subscriber.undeclare()
+    np.save(out, np.array(latencies))
+
+
 class Run:
-    """One load run: the service process, the publishers, the state subscriber and the counts."""
+    """One load run: the service process, the state receiver's process, the publishers and the counts."""
 
     def __init__(self, method: str, n_stations: int, rate: float, duration: float, folder: Path) -> None:
         self.method, self.n, self.rate, self.duration = method, n_stations, rate, duration
         self.stations = [f"s{i:04d}" for i in range(n_stations)]
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.folder = folder
         config = {
             "tracker": tracker_files(method, folder),
             "stations": [{"name": s} for s in self.stations],
@@ -90,56 +117,52 @@ class Run:
         }
         self.config_path = folder / f"plant-{method}-{n_stations}.yaml"
         self.config_path.write_text(json.dumps(config))
-        self.latencies: list[float] = []
-        self.lock = threading.Lock()
-        self.states = 0
-
-    def on_state(self, sample) -> None:
-        arrived = time.time()
-        state = json.loads(sample.payload.to_bytes())
-        if state["reason"] == "frame":
-            with self.lock:
-                self.states += 1
-                self.latencies.append(arrived - state["obs_timestamp"])
 
     def execute(self) -> dict:
-        """Start the service, load it, stop it; the figures."""
+        """Start the service and the receiver, load the service, stop both; the figures."""
         stagetrack = str(Path(sys.executable).parent / "stagetrack")
         service = subprocess.Popen([stagetrack, "serve", "--config", str(self.config_path)], stderr=subprocess.PIPE, text=True)
-        settings = ZenohSettings(connect=[self.endpoint], scouting=False)
+        # Spawned, not forked: a Zenoh runtime's threads do not survive a fork.
+        context = multiprocessing.get_context("spawn")
+        ready, done, out = context.Event(), context.Event(), str(self.folder / "latencies.npy")
+        expected = int(round(self.duration * self.rate)) * self.n
+        receiver = context.Process(target=receive_states, args=(self.endpoint, self.n, expected, ready, done, out))
+        receiver.start()
         try:
-            with zenoh.open(settings.zenoh_config()) as session:
-                subscriber = session.declare_subscriber("stagetrack/*/state", zenoh.handlers.Callback(self.on_state, indirect=False))
-                publishers = [session.declare_publisher(f"stagetrack/{s}/obs", congestion_control=zenoh.CongestionControl.BLOCK,
-                                                        express=True) for s in self.stations]
+            with zenoh.open(ZenohSettings(connect=[self.endpoint], scouting=False).zenoh_config()) as session:
+                block = zenoh.CongestionControl.BLOCK
+                publishers = [session.declare_publisher(f"stagetrack/{s}/obs", congestion_control=block) for s in self.stations]
                 for publisher in publishers:
                     wait_for_subscriber(publisher, SERVICE_START_S)
+                if not ready.wait(SERVICE_START_S):
+                    raise RuntimeError("the receiver never saw every station's state")
                 cpu_before = process_cpu_s(service.pid)
                 sent, elapsed = self.load(publishers)
                 cpu = process_cpu_s(service.pid) - cpu_before
-                deadline = time.monotonic() + DRAIN_S
-                while self.states < sent and time.monotonic() < deadline:
-                    time.sleep(0.05)
-                replies = list(session.get("stagetrack/@stats/*", timeout=5))
-                stats = json.loads(replies[0].ok.payload.to_bytes())
-                subscriber.undeclare()
+                receiver.join(DRAIN_S)
+                done.set()
+                receiver.join(DRAIN_S)
+                stats = service_stats(session)
         finally:
+            done.set()
             service.send_signal(signal.SIGTERM)
             try:
                 service.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 service.kill()
+            receiver.join(DRAIN_S)
+            if receiver.is_alive():
+                receiver.kill()
         processed = sum(s.get("processed", 0) for s in stats["stations"].values())
-        latency_ms = 1000 * np.array(self.latencies)
+        latency_ms = 1000 * np.load(out)
         return {
             "method": self.method, "stations": self.n, "rate_per_station": self.rate, "duration_s": round(elapsed, 2),
-            "sent": sent, "processed": processed, "lost": sent - processed, "states": self.states,
+            "sent": sent, "processed": processed, "lost": sent - processed, "states": len(latency_ms),
             "throughput_per_s": round(processed / elapsed, 1),
             "p50_ms": round(float(np.percentile(latency_ms, 50)), 2), "p99_ms": round(float(np.percentile(latency_ms, 99)), 2),
             "max_ms": round(float(latency_ms.max()), 2),
             "service_cpu_percent": round(100 * cpu / elapsed, 1),
             "bad_messages": {k: v for k, v in stats["counts"].items() if k not in ("received", "published")},
-            "station_counts": dict(sum((Counter(c) for c in stats["stations"].values()), Counter())),
         }
 
     def load(self, publishers: list) -> tuple[int, float]:
@@ -158,6 +181,16 @@ class Run:
                 publisher.put(json.dumps({"timestamp": time.time(), "frame": tick, "action": action, "trial": trial}))
                 sent += 1
         return sent, time.monotonic() - begin
+
+
+def service_stats(session) -> dict:
+    """The service's counters, asked for until it answers (it may be busy draining)."""
+    for _ in range(10):
+        for reply in session.get("stagetrack/@stats/*", timeout=5):
+            if reply.ok is not None:
+                return json.loads(reply.ok.payload.to_bytes())
+            print(f"stats query: {reply.err.payload.to_string()}", file=sys.stderr)
+    raise RuntimeError("the service did not answer the stats query")
 
 
 def process_cpu_s(pid: int) -> float:

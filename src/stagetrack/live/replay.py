@@ -77,7 +77,7 @@ def replay(
     """
     import zenoh
 
-    publisher = session.declare_publisher(obs_key(station), congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+    publisher = session.declare_publisher(obs_key(station), congestion_control=zenoh.CongestionControl.BLOCK)
     wait_for_subscriber(publisher, wait_s)
     period = 0.0 if speed == 0 else 1.0 / (recording.trial.fps * speed)
     begin = time.monotonic()

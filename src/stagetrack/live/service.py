@@ -73,12 +73,10 @@ class Service:
         self._session = zenoh.open(self.config.zenoh.zenoh_config())
         self.service_id = str(self._session.zid())
         self._check_not_served_elsewhere()
-        # Express: a state goes out at once instead of waiting to be batched with others. Block: a
-        # subscriber that cannot keep up slows the service down instead of missing a change of step.
-        self._publishers = {
-            name: self._session.declare_publisher(state_key(name), express=True, congestion_control=zenoh.CongestionControl.BLOCK)
-            for name in self.stations
-        }
+        # Block: a subscriber that cannot keep up slows the service down instead of missing a change
+        # of step. (Not express: Zenoh's batching of what queues up meanwhile costs less under load.)
+        block = zenoh.CongestionControl.BLOCK
+        self._publishers = {name: self._session.declare_publisher(state_key(name), congestion_control=block) for name in self.stations}
         self._declared = [
             self._session.declare_queryable(state_key(name), self._answer(station), complete=True)
             for name, station in self.stations.items()
