@@ -72,8 +72,8 @@ class BenchConfig(BaseModel):
         return levels
 
 
-def load_config(path: Path | None, **overrides: Any) -> BenchConfig:
-    """A configuration from an optional YAML file, with command-line values taking precedence."""
+def read_options(path: Path | None) -> dict[str, Any]:
+    """The options of a YAML configuration file ({} for None); a one-line DataError if it is not a mapping."""
     raw: dict[str, Any] = {}
     if path is not None:
         try:
@@ -84,6 +84,12 @@ def load_config(path: Path | None, **overrides: Any) -> BenchConfig:
             raise DataError(f"{path}: not valid YAML: {error}") from error
         if not isinstance(raw, dict):
             raise DataError(f"{path}: expected a mapping of option: value")
+    return raw
+
+
+def load_config(path: Path | None, **overrides: Any) -> BenchConfig:
+    """A configuration from an optional YAML file, with command-line values taking precedence."""
+    raw = read_options(path)
     raw.update({k: v for k, v in overrides.items() if v is not None})
     try:
         return BenchConfig.model_validate(raw)

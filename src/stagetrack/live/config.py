@@ -19,9 +19,9 @@ import json
 from pathlib import Path
 from typing import Any, Literal, Optional
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from stagetrack.config import read_options
 from stagetrack.errors import DataError
 from stagetrack.live.schema import STATION_PATTERN
 from stagetrack.task import describe_validation_error
@@ -145,16 +145,7 @@ def load_serve_config(path: Optional[Path], **overrides: Any) -> ServeConfig:
     ``overrides`` are top-level fields; ``tracker`` (a dict) updates the file's default tracker
     field by field, and ``zenoh`` the file's Zenoh settings.
     """
-    raw: dict[str, Any] = {}
-    if path is not None:
-        try:
-            raw = yaml.safe_load(path.read_text()) or {}
-        except OSError as error:
-            raise DataError(f"{path}: cannot read configuration ({error.strerror})") from error
-        except yaml.YAMLError as error:
-            raise DataError(f"{path}: not valid YAML: {error}") from error
-        if not isinstance(raw, dict):
-            raise DataError(f"{path}: expected a mapping of option: value")
+    raw = read_options(path)
     for section in ("tracker", "zenoh"):
         given = {k: v for k, v in (overrides.pop(section, None) or {}).items() if v not in (None, [], ())}
         if given:
