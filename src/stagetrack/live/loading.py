@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import logging
+import sys
 from collections.abc import Iterable
 
 from stagetrack.datasets import open_data
@@ -55,6 +56,9 @@ def build_trackers(specs: dict[str, TrackerSpec]) -> dict[str, Tracker]:
         if key not in built:
             built[key] = build_tracker(spec)
         trackers[station] = copy.deepcopy(built[key])
+    if "torch" in sys.modules:
+        # Many small networks, one frame at a time: one thread each is fastest and leaves the cores to the stations.
+        sys.modules["torch"].set_num_threads(1)
     return trackers
 
 
