@@ -31,3 +31,20 @@ def test_serve_refuses_offline_decoders_and_unknown_trials(shared_data):
     assert "no trial 'nope'" in fails("replay", "--data", shared_data, "--trial", "nope")
     assert "unknown method" in fails("serve", "--stations", "s1", "--method", "nope", "--task", "lack_tv_bench",
                                      "--train-data", shared_data)
+
+
+def test_a_taken_dashboard_port_is_one_line_and_the_process_exits(tmp_path):
+    import socket
+
+    from livetools import endpoint
+    from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
+    from stagetrack.durations import fit_durations
+
+    trials = synthetic_trials(builtin_profiles()["lack_side_table"], 4)
+    fit_durations(trials[0].task, trials).save(tmp_path / "fitted.json")
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        message = fails("serve", "--stations", "s1", "--fitted", tmp_path / "fitted.json", "--listen", endpoint(),
+                        "--no-scouting", "--dashboard", f"127.0.0.1:{taken.getsockname()[1]}")
+    assert "the web server did not start" in message

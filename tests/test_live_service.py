@@ -126,3 +126,18 @@ def test_shutdown_publishes_the_final_state_of_every_station(side_tables):
         service.stop()
         wait_until(lambda: len(log.of("s1", "final")) == 1 and len(log.of("s2", "final")) == 1, what="the final states")
     assert log.of("s1", "final")[0].frame == 199 and log.of("s2", "final")[0].frame is None
+
+
+def test_replay_keeps_the_requested_speed(side_tables):
+    trials, hard, _ = side_tables
+    trial = trials[0]
+    fitted = fit_durations(trial.task, trials[1:])
+    service, where = serve(["s1"], {"s1": make_tracker("baseline", fitted)}, publish="frame")
+    with service, client(where) as session:
+        log = StateLog(session)
+        wait_alive(session, "s1")
+        replay(session, "s1", Recording(trial, hard.observations(trial), "stgcn"), speed=10, frames=51)
+        wait_until(lambda: log.has("s1", 50, "frame"), what="the 51st frame's state")
+    stamps = [s.obs_timestamp for s in log.of("s1", "frame")]
+    # 50 frame periods at 25 fps x 10: 0.2 s; never sooner, and not much later.
+    assert 0.2 - 1e-3 <= stamps[-1] - stamps[0] < 2.0

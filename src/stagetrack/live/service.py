@@ -72,6 +72,22 @@ class Service:
         zenoh.init_log_from_env_or("error")
         self._session = zenoh.open(self.config.zenoh.zenoh_config())
         self.service_id = str(self._session.zid())
+        try:
+            self._declare(zenoh)
+        except BaseException:
+            # An open session keeps the process from exiting: leave Zenoh before reporting.
+            for extra in self._extras:
+                extra.close()
+            self._session.close()
+            raise
+        for name in resumed:
+            self._send(self.stations[name].publish("resume"))
+        self._ticker = threading.Thread(target=self._tick, name="stagetrack-ticker", daemon=True)
+        self._ticker.start()
+        log.info("serving %d stations (%s) as %s", len(self.stations), ", ".join(self.stations), self.service_id)
+        return self
+
+    def _declare(self, zenoh) -> None:
         self._check_not_served_elsewhere()
         # Block: a subscriber that cannot keep up slows the service down instead of missing a change
         # of step. (Not express: Zenoh's batching of what queues up meanwhile costs less under load.)
@@ -88,12 +104,6 @@ class Service:
         self._subscriber = self._session.declare_subscriber(obs_key(self.config.select), direct)
         # Tokens last: a client that sees a station alive finds everything else declared and running.
         self._declared += [self._session.liveliness().declare_token(alive_key(name)) for name in self.stations]
-        for name in resumed:
-            self._send(self.stations[name].publish("resume"))
-        self._ticker = threading.Thread(target=self._tick, name="stagetrack-ticker", daemon=True)
-        self._ticker.start()
-        log.info("serving %d stations (%s) as %s", len(self.stations), ", ".join(self.stations), self.service_id)
-        return self
 
     def stop(self) -> None:
         """Stop taking observations, publish and snapshot every station's final state, leave Zenoh."""
@@ -249,7 +259,6 @@ class Service:
         replies = self._session.liveliness().get(alive_key(self.config.select), timeout=LIVELINESS_CHECK_S)
         taken = sorted({station_of(str(r.ok.key_expr)) for r in replies if r.ok is not None} & set(self.stations))
         if taken:
-            self._session.close()
             raise DataError(f"stations {taken} are already served by another stagetrack service")
 
 
