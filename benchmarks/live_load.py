@@ -50,6 +50,7 @@ FIT_PARAMS = {"task-lstm": {"epochs": 1}, "action-lstm": {"epochs": 1}}
 SERVICE_START_S = 120.0
 DRAIN_S = 5.0
 MAX_STATIONS = 3200
+MIN_STATIONS = 10
 
 
 def tracker_files(method: str, folder: Path) -> dict:
@@ -206,23 +207,27 @@ def passes(result: dict) -> bool:
 
 
 def find_max(method: str, rate: float, duration: float, start: int, folder: Path) -> tuple[int, list[dict]]:
-    """The largest station count that passes, doubling from ``start`` and then bisecting once."""
-    results, best, n, failed = [], 0, start, None
-    while n <= MAX_STATIONS:
+    """The largest station count that passes: doubling (or halving) from ``start``, then one bisection."""
+    results: list[dict] = []
+
+    def probe(n: int) -> bool:
         result = Run(method, n, rate, duration, folder).execute()
         results.append(result)
         print(json.dumps(result), flush=True)
-        if not passes(result):
-            failed = n
-            break
-        best, n = n, 2 * n
-    if failed is not None and best:
-        middle = (best + failed) // 2
-        result = Run(method, middle, rate, duration, folder).execute()
-        results.append(result)
-        print(json.dumps(result), flush=True)
-        best = middle if passes(result) else best
-    return best, results
+        return passes(result)
+
+    n = start
+    if probe(n):
+        while 2 * n <= MAX_STATIONS and probe(2 * n):
+            n *= 2
+        passing, failing = n, 2 * n
+    else:
+        while n > MIN_STATIONS and not probe(n // 2):
+            n //= 2
+        passing, failing = (n // 2, n) if n > MIN_STATIONS else (0, n)
+    if passing and failing <= MAX_STATIONS and probe((passing + failing) // 2):
+        passing = (passing + failing) // 2
+    return passing, results
 
 
 def main() -> None:
