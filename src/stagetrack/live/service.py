@@ -81,7 +81,7 @@ class Service:
             self._session.close()
             raise
         for name in resumed:
-            self._send(self.stations[name].publish("resume"))
+            self._publish(self.stations[name], "resume")
         self._ticker = threading.Thread(target=self._tick, name="stagetrack-ticker", daemon=True)
         self._ticker.start()
         log.info("serving %d stations (%s) as %s", len(self.stations), ", ".join(self.stations), self.service_id)
@@ -115,7 +115,7 @@ class Service:
         self._subscriber.undeclare()
         self._closed = True
         for station in self.stations.values():
-            self._send(station.publish("final"))
+            self._publish(station, "final")
         self._write_snapshots(only_dirty=False)
         for extra in reversed(self._extras):
             extra.close()
@@ -162,7 +162,7 @@ class Service:
         name = station_of(key)
         station = self.stations.get(name)
         if station is None:
-            self._problem("unknown_station", "%s: station %r is not served here (serving %s)", key, name, ", ".join(self.stations))
+            self._problem("unknown_station", "%s: station %r is not served by this process", key, name)
             return
         if self._closed:
             self._count("after_stop")
@@ -174,13 +174,15 @@ class Service:
                 station.counts["malformed"] += 1
             self._problem("malformed", "%s", error)
             return
-        try:
-            state = station.observe(message)
-        except DataError as error:
-            self._problem("invalid", "%s frame %d: %s", key, message.frame, error)
-            return
-        if state is not None:
-            self._send(state)
+        # Sent under the station's (reentrant) lock, so that its states leave in the order of their seq.
+        with station.lock:
+            try:
+                state = station.observe(message)
+            except DataError as error:
+                self._problem("invalid", "%s frame %d: %s", key, message.frame, error)
+                return
+            if state is not None:
+                self._send(state)
 
     def _problem(self, kind: str, text: str, *args, exc_info: bool = False) -> None:
         """Count a bad message and log it, the first few of each kind and then one in ``LOG_EVERY``."""
@@ -195,6 +197,10 @@ class Service:
         self._count("published")
         for listener in self.listeners:
             listener(state)
+
+    def _publish(self, station: Station, reason: str) -> None:
+        with station.lock:
+            self._send(station.publish(reason))
 
     def _answer(self, station: Station) -> Callable:
         def reply(query) -> None:
@@ -222,10 +228,11 @@ class Service:
         period = 1.0 / self.config.rate_hz
         while not self._stopping.wait(period):
             for station in self.stations.values():
-                stale = station.check_stale(self.config.stale_after_s)
+                with station.lock:
+                    stale = station.check_stale(self.config.stale_after_s)
+                    self._send(stale or station.publish("rate"))
                 if stale is not None:
                     log.warning("station %s is stale: no observation for %.1f s", station.name, self.config.stale_after_s)
-                self._send(stale or station.publish("rate"))
             self._write_snapshots(only_dirty=True)
 
     # -- snapshots and checks ----------------------------------------------------------------------

@@ -44,7 +44,8 @@ class Station:
         # Class ids the task does not use are null, as Task.action_index maps them in the benchmarks.
         self._action_index = {action_id: i for i, action_id in enumerate(self.task.action_ids)}
         self.counts: Counter[str] = Counter()
-        self.lock = threading.Lock()
+        # Reentrant: the service holds it around observe() and the publication that follows.
+        self.lock = threading.RLock()
         self.seq = 0
         self.recent: deque[int] = deque(maxlen=max(1, int(RECENT_S * self.task.fps)))
         self.last_received = time.monotonic()
