@@ -137,13 +137,15 @@ class Run:
                     wait_for_subscriber(publisher, SERVICE_START_S)
                 if not ready.wait(SERVICE_START_S):
                     raise RuntimeError("the receiver never saw every station's state")
-                cpu_before = process_cpu_s(service.pid)
+                cpu_before, begin = process_cpu_s(service.pid), time.monotonic()
                 sent, elapsed = self.load(publishers)
+                stats = drained_stats(session, sent)
+                # Until the service has taken everything: a backlog drained after the sending counts too.
+                busy = time.monotonic() - begin
                 cpu = process_cpu_s(service.pid) - cpu_before
                 receiver.join(DRAIN_S)
                 done.set()
                 receiver.join(DRAIN_S)
-                stats = service_stats(session)
         finally:
             done.set()
             service.send_signal(signal.SIGTERM)
@@ -154,15 +156,15 @@ class Run:
             receiver.join(DRAIN_S)
             if receiver.is_alive():
                 receiver.kill()
-        processed = sum(s.get("processed", 0) for s in stats["stations"].values())
+        taken = processed(stats)
         latency_ms = 1000 * np.load(out)
         return {
             "method": self.method, "stations": self.n, "rate_per_station": self.rate, "duration_s": round(elapsed, 2),
-            "sent": sent, "processed": processed, "lost": sent - processed, "states": len(latency_ms),
-            "throughput_per_s": round(processed / elapsed, 1),
+            "sent": sent, "processed": taken, "lost": sent - taken, "states": len(latency_ms),
+            "throughput_per_s": round(taken / busy, 1),
             "p50_ms": round(float(np.percentile(latency_ms, 50)), 2), "p99_ms": round(float(np.percentile(latency_ms, 99)), 2),
             "max_ms": round(float(latency_ms.max()), 2),
-            "service_cpu_percent": round(100 * cpu / elapsed, 1),
+            "service_cpu_percent": round(100 * cpu / busy, 1),
             "bad_messages": {k: v for k, v in stats["counts"].items() if k not in ("received", "published")},
         }
 
@@ -192,6 +194,22 @@ def service_stats(session) -> dict:
                 return json.loads(reply.ok.payload.to_bytes())
             print(f"stats query: {reply.err.payload.to_string()}", file=sys.stderr)
     raise RuntimeError("the service did not answer the stats query")
+
+
+def drained_stats(session, sent: int) -> dict:
+    """The service's counters once it has taken every observation sent, or made no progress for ``DRAIN_S``."""
+    stats, last, since = service_stats(session), -1, time.monotonic()
+    while processed(stats) < sent and time.monotonic() - since < DRAIN_S:
+        if processed(stats) != last:
+            last, since = processed(stats), time.monotonic()
+        time.sleep(0.5)
+        stats = service_stats(session)
+    return stats
+
+
+def processed(stats: dict) -> int:
+    """Observations the service has fed to its trackers."""
+    return sum(s.get("processed", 0) for s in stats["stations"].values())
 
 
 def process_cpu_s(pid: int) -> float:
