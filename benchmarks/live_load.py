@@ -43,7 +43,7 @@ from stagetrack.trackers import make_tracker
 
 TASK = "ha4m_gear_train"
 P99_TARGET_MS = 10.0
-#: A count passes when the service takes this share of the target rate and loses nothing.
+#: A count passes when the sending keeps this share of its pace, nothing is lost and p99 is within the target.
 RATE_SHARE = 0.99
 # Speed does not depend on how well a network learned: one epoch is enough to time it.
 FIT_PARAMS = {"task-lstm": {"epochs": 1}, "action-lstm": {"epochs": 1}}
@@ -159,9 +159,10 @@ class Run:
         taken = processed(stats)
         latency_ms = 1000 * np.load(out)
         return {
-            "method": self.method, "stations": self.n, "rate_per_station": self.rate, "duration_s": round(elapsed, 2),
+            "method": self.method, "stations": self.n, "rate_per_station": self.rate, "target_s": self.duration,
+            "duration_s": round(elapsed, 2),
             "sent": sent, "processed": taken, "lost": sent - taken, "states": len(latency_ms),
-            "throughput_per_s": round(taken / busy, 1),
+            "throughput_per_s": round(taken / elapsed, 1), "drain_s": round(busy - elapsed, 2),
             "p50_ms": round(float(np.percentile(latency_ms, 50)), 2), "p99_ms": round(float(np.percentile(latency_ms, 99)), 2),
             "max_ms": round(float(latency_ms.max()), 2),
             "service_cpu_percent": round(100 * cpu / busy, 1),
@@ -219,9 +220,9 @@ def process_cpu_s(pid: int) -> float:
 
 
 def passes(result: dict) -> bool:
-    """No observation lost, p99 within the target, and the target rate reached."""
-    target = result["stations"] * result["rate_per_station"]
-    return result["lost"] == 0 and result["p99_ms"] <= P99_TARGET_MS and result["throughput_per_s"] >= RATE_SHARE * target
+    """No observation lost, p99 within the target, and the sending kept its pace (the service did not push back)."""
+    return (result["lost"] == 0 and result["p99_ms"] <= P99_TARGET_MS
+            and result["duration_s"] <= result["target_s"] / RATE_SHARE)
 
 
 def find_max(method: str, rate: float, duration: float, start: int, folder: Path) -> tuple[int, list[dict]]:
