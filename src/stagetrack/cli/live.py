@@ -149,8 +149,8 @@ def _demo_service(station, recording, data, method, fitted, model, dashboard, en
 
     tracker = _tracker(method or "baseline-prob", recording.trial.task.name, fitted, model, None)
     trackers = None
-    if recording.trial.name.startswith("synthetic/"):
-        trackers = {station: _synthetic_fit(tracker, recording)}
+    if fitted is None and model is None and recording.trial.name.startswith("synthetic/"):
+        trackers = {station: _synthetic_fit(tracker["method"], recording)}
     elif fitted is None:
         tracker |= {"train_data": data, "exclude": [recording.trial.name]}
     config = ServeConfig.model_validate({
@@ -162,15 +162,15 @@ def _demo_service(station, recording, data, method, fitted, model, dashboard, en
     return Service(config, trackers)
 
 
-def _synthetic_fit(tracker: dict, recording):
-    """The tracker fitted on other synthetic trials of the task (other seed), never on the replayed one."""
+def _synthetic_fit(method: str, recording):
+    """The tracker fitted on other synthetic trials of the task (another seed), never on the replayed one."""
     from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
     from stagetrack.durations import fit_durations
-    from stagetrack.trackers import make_tracker
+    from stagetrack.live.loading import fitted_tracker
 
     task = recording.trial.task
     train = synthetic_trials(builtin_profiles()[task.name], 20, seed=1_000)
-    return make_tracker(tracker["method"], fit_durations(task, train)).fit(train)
+    return fitted_tracker(method, fit_durations(task, train), train)
 
 
 def _print_state(sample) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import copy
 import logging
 import sys
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 from stagetrack.datasets import open_data
 from stagetrack.durations import FittedTask, fit_durations
@@ -27,24 +27,37 @@ log = logging.getLogger(__name__)
 def build_tracker(spec: TrackerSpec) -> Tracker:
     """A ready tracker (reset, at step 0) as ``spec`` describes; a DataError naming what is wrong."""
     cls = tracker_class(spec.method)
-    if not cls.online:
-        raise DataError(f"method {spec.method!r} is an offline decoder (it needs the whole trial); it cannot run live")
     trials = _training_trials(spec)
     fitted = _fitted_task(spec, trials)
-    if spec.model is not None:
-        if not callable(getattr(cls, "load", None)):
-            raise DataError(f"{spec.model}: method {spec.method!r} has no saved models; drop 'model'")
-        tracker = cls.load(spec.model, fitted, **spec.params)
-    else:
-        tracker = cls(fitted, **spec.params)
-        if trials:
-            log.info("fitting %s on %d trials of %s", spec.method, len(trials), spec.train_data)
-            tracker.fit(trials)
+    if spec.model is None:
+        return fitted_tracker(spec.method, fitted, trials, spec.params, where=spec.train_data)
+    _check_online(cls)
+    if not callable(getattr(cls, "load", None)):
+        raise DataError(f"{spec.model}: method {spec.method!r} has no saved models; drop 'model'")
+    tracker = cls.load(spec.model, fitted, **spec.params)
+    tracker.reset()
+    return tracker
+
+
+def fitted_tracker(method: str, fitted: FittedTask, trials: Sequence[Trial] = (), params: dict | None = None,
+                   where: object = None) -> Tracker:
+    """An online tracker of ``method`` for ``fitted``, fitted on ``trials`` when there are any, and reset."""
+    cls = tracker_class(method)
+    _check_online(cls)
+    tracker = cls(fitted, **(params or {}))
+    if trials:
+        log.info("fitting %s on %d trials of %s", method, len(trials), where or "the given trials")
+        tracker.fit(trials)
     try:
         tracker.reset()
     except DataError as error:
-        raise DataError(f"method {spec.method!r}: {error}; give 'model' (a saved network) or 'train_data'") from error
+        raise DataError(f"method {method!r}: {error}; give 'model' (a saved network) or 'train_data'") from error
     return tracker
+
+
+def _check_online(cls: type[Tracker]) -> None:
+    if not cls.online:
+        raise DataError(f"method {cls.name!r} is an offline decoder (it needs the whole trial); it cannot run live")
 
 
 def build_trackers(specs: dict[str, TrackerSpec]) -> dict[str, Tracker]:
