@@ -51,6 +51,7 @@ SERVICE_START_S = 120.0
 DRAIN_S = 5.0
 MAX_STATIONS = 3200
 MIN_STATIONS = 10
+STATS_TRIES = 6
 
 
 def tracker_files(method: str, folder: Path) -> dict:
@@ -187,14 +188,17 @@ class Run:
         return sent, time.monotonic() - begin
 
 
+class Overloaded(RuntimeError):
+    """The service did not answer within the bounds of the run."""
+
+
 def service_stats(session) -> dict:
     """The service's counters, asked for until it answers (it may be busy draining)."""
-    for _ in range(10):
+    for _ in range(STATS_TRIES):
         for reply in session.get("stagetrack/@stats/*", timeout=5):
             if reply.ok is not None:
                 return json.loads(reply.ok.payload.to_bytes())
-            print(f"stats query: {reply.err.payload.to_string()}", file=sys.stderr)
-    raise RuntimeError("the service did not answer the stats query")
+    raise Overloaded(f"the service did not answer the stats query within {5 * STATS_TRIES} s")
 
 
 def drained_stats(session, sent: int) -> dict:
@@ -221,7 +225,7 @@ def process_cpu_s(pid: int) -> float:
 
 def passes(result: dict) -> bool:
     """No observation lost, p99 within the target, and the sending kept its pace (the service did not push back)."""
-    return (result["lost"] == 0 and result["p99_ms"] <= P99_TARGET_MS
+    return ("failed" not in result and result["lost"] == 0 and result["p99_ms"] <= P99_TARGET_MS
             and result["duration_s"] <= result["target_s"] / RATE_SHARE)
 
 
@@ -230,7 +234,13 @@ def find_max(method: str, rate: float, duration: float, start: int, folder: Path
     results: list[dict] = []
 
     def probe(n: int) -> bool:
-        result = Run(method, n, rate, duration, folder).execute()
+        try:
+            result = Run(method, n, rate, duration, folder).execute()
+        except Overloaded as error:
+            result = {"method": method, "stations": n, "rate_per_station": rate, "failed": str(error)}
+            print(json.dumps(result), flush=True)
+            results.append(result)
+            return False
         results.append(result)
         print(json.dumps(result), flush=True)
         return passes(result)
@@ -279,7 +289,7 @@ def main() -> None:
 def print_tables(figures: dict) -> None:
     print("\n| tracker | stations × obs/s | seconds | sent | lost | throughput (obs/s) | p50 (ms) | p99 (ms) | service CPU (% of a core) |")
     print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
-    for r in figures["runs"]:
+    for r in (r for r in figures["runs"] if "failed" not in r):
         print(f"| {r['method']} | {r['stations']} × {r['rate_per_station']:g} | {r['duration_s']:.0f} | {r['sent']:,} | {r['lost']} "
               f"| {r['throughput_per_s']:,.0f} | {r['p50_ms']:.2f} | {r['p99_ms']:.2f} | {r['service_cpu_percent']:.0f} |")
     if figures["max_stations"]:
