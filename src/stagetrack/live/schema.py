@@ -55,7 +55,7 @@ class ObsMessage(BaseModel):
 
     ``action`` is the recognizer's class id, as in the task's ``actions`` (ids the task does not
     use count as null, as in the benchmarks); ``probs`` a probability vector over the task's
-    actions in the task's order (null first). Exactly one of the two is given. ``frame`` counts
+    actions in ascending order of their class ids (null, id 0, first). Exactly one of the two is given. ``frame`` counts
     from 0 within a trial; a new ``trial`` id starts the station's tracker afresh.
     """
 
