@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
+import sys
 import threading
 import time
 from collections import Counter
@@ -159,6 +160,7 @@ class Service:
 
     def _take(self, key: str, payload: bytes) -> None:
         self._count("received")
+        _one_torch_thread()
         name = station_of(key)
         station = self.stations.get(name)
         if station is None:
@@ -267,6 +269,22 @@ class Service:
         taken = sorted({station_of(str(r.ok.key_expr)) for r in replies if r.ok is not None} & set(self.stations))
         if taken:
             raise DataError(f"stations {taken} are already served by another stagetrack service")
+
+
+_thread = threading.local()
+
+
+def _one_torch_thread() -> None:
+    """One intra-op torch thread in the calling thread (once per thread).
+
+    OpenMP's thread count is a per-thread setting: Zenoh's receiving threads, which run the
+    networks here, do not inherit the main thread's ``torch.set_num_threads(1)``, and two threads
+    per small network are many times slower than one on a busy machine.
+    """
+    if not getattr(_thread, "torch_set", False):
+        _thread.torch_set = True
+        if "torch" in sys.modules:
+            sys.modules["torch"].set_num_threads(1)
 
 
 def selected_stations(config: ServeConfig) -> list:
