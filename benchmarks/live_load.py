@@ -48,7 +48,7 @@ RATE_SHARE = 0.99
 # Speed does not depend on how well a network learned: one epoch is enough to time it.
 FIT_PARAMS = {"task-lstm": {"epochs": 1}, "action-lstm": {"epochs": 1}}
 SERVICE_START_S = 120.0
-DRAIN_S = 5.0
+DRAIN_S = 30.0
 MAX_STATIONS = 3200
 MIN_STATIONS = 10
 STATS_TRIES = 6
