@@ -123,7 +123,9 @@ class Run:
     def execute(self) -> dict:
         """Start the service and the receiver, load the service, stop both; the figures."""
         stagetrack = str(Path(sys.executable).parent / "stagetrack")
-        service = subprocess.Popen([stagetrack, "serve", "--config", str(self.config_path)], stderr=subprocess.PIPE, text=True)
+        # A file, not a pipe: a pipe nobody reads would block the service once its log fills it.
+        log = open(self.folder / f"serve-{self.method}-{self.n}.log", "w")
+        service = subprocess.Popen([stagetrack, "serve", "--config", str(self.config_path)], stdout=log, stderr=log)
         # Spawned, not forked: a Zenoh runtime's threads do not survive a fork.
         context = multiprocessing.get_context("spawn")
         ready, done, out = context.Event(), context.Event(), str(self.folder / "latencies.npy")
@@ -157,6 +159,8 @@ class Run:
             receiver.join(DRAIN_S)
             if receiver.is_alive():
                 receiver.kill()
+            log.close()
+            service_log = Path(log.name).read_text().splitlines()
         taken = processed(stats)
         latency_ms = 1000 * np.load(out)
         return {
@@ -168,6 +172,7 @@ class Run:
             "max_ms": round(float(latency_ms.max()), 2),
             "service_cpu_percent": round(100 * cpu / busy, 1),
             "bad_messages": {k: v for k, v in stats["counts"].items() if k not in ("received", "published")},
+            "service_log": service_log[-5:],
         }
 
     def load(self, publishers: list) -> tuple[int, float]:
