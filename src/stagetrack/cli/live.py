@@ -129,6 +129,8 @@ def replay(
         endpoint = f"tcp/127.0.0.1:{free_port()}"
         service = _demo_service(station, recording, data, method, fitted, model, dashboard, endpoint).start()
         network = {"connect": [endpoint], "scouting": False, "mode": "peer"}
+        if dashboard:
+            console.print(f"dashboard: http://{dashboard}/", highlight=False)
     settings = ZenohSettings.model_validate({k: v for k, v in network.items() if v is not None})
     console.print(f"replaying {recording.trial.name} ({recording.source}, {len(recording.observations)} frames "
                   f"at {recording.trial.fps:g} fps × {speed:g}) to station {station}", highlight=False)
