@@ -80,3 +80,39 @@ def test_dashboard_shows_steps_confidence_time_left_and_recent_actions(browser, 
         wait_until(lambda: card_shows(page, "cell_1", 1499), what="the page to follow the replay without a reload")
         page.close()
     assert process.returncode == 0
+
+
+def test_the_page_shows_a_tracker_s_forecasts(browser):
+    """A tracker that forecasts (as issue #6's will) has its time left shown; here a stand-in that always says 12.3 s."""
+    import dataclasses
+    import threading
+
+    from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
+    from stagetrack.durations import fit_durations
+    from stagetrack.live.dashboard import DashboardServer
+    from stagetrack.live.schema import ObsMessage
+    from stagetrack.live.station import Station
+    from stagetrack.trackers.hmm import HMMFilter
+
+    class Forecasting(HMMFilter):
+        def estimate(self):
+            return dataclasses.replace(super().estimate(), step_remaining_s=12.3, task_remaining_s=95.04)
+
+    trials = synthetic_trials(builtin_profiles()["lack_side_table"], 3, seed=5)
+    station = Station("cell_9", Forecasting(fit_durations(trials[0].task, trials)))
+    for frame in range(5):
+        station.observe(ObsMessage(timestamp=0.0, frame=frame, action=0))
+    service = type("Service", (), {"stations": {"cell_9": station}})()
+    web = f"127.0.0.1:{free_port()}"
+    server = DashboardServer(service, web).start()
+    try:
+        page = browser.new_page()
+        page.goto(f"http://{web}/")
+        wait_until(lambda: card_shows(page, "cell_9", 4), what="the card")
+        assert page.locator("[data-station=cell_9] .step-left").inner_text() == "12.3 s"
+        assert page.locator("[data-station=cell_9] .task-left").inner_text() == "95.0 s"
+        assert page.locator("[data-station=cell_9] .recent .action").inner_text() == "NA"
+        page.close()
+    finally:
+        server.close()
+    assert not any(t.name == "stagetrack-dashboard" for t in threading.enumerate())
