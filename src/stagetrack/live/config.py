@@ -6,7 +6,7 @@ a station may override any field of the tracker::
     zenoh: {mode: peer, listen: ["tcp/127.0.0.1:7447"]}
     rate_hz: 2
     state_dir: runs/live/state
-    tracker: {method: baseline-prob, fitted: runs/real/noise/fitted/0__lack_side_table.json}
+    tracker: {method: baseline-prob, fitted: runs/real/noise/fitted/lack_side_table__split0.json}
     stations:
       - name: cell_1
       - name: cell_2
