@@ -6,11 +6,13 @@ import typer
 
 from stagetrack.cli.bench import bench_app, reproduce
 from stagetrack.cli.data import data_app, tasks_app
+from stagetrack.cli.har import har_app
 from stagetrack.cli.train import train
 
 app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False, help=__doc__)
 app.add_typer(bench_app, name="bench")
 app.add_typer(data_app, name="data")
 app.add_typer(tasks_app, name="tasks")
+app.add_typer(har_app, name="har")
 app.command()(reproduce)
 app.command()(train)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import zipfile
 from pathlib import Path
 
@@ -25,3 +26,9 @@ def load_array(path: Path, what: str):
         return np.load(path, allow_pickle=False)
     except (OSError, ValueError, zipfile.BadZipFile) as error:
         raise DataError(f"{path}: cannot read {what} ({error})") from error
+
+
+def frame_order(path: Path) -> tuple[int, str]:
+    """Sort key of per-frame files: the last number in the name (then the name)."""
+    numbers = re.findall(r"\d+", Path(path).stem)
+    return (int(numbers[-1]) if numbers else -1, Path(path).name)

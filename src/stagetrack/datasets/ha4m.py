@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from stagetrack.datasets._io import load_array, read_text
+from stagetrack.datasets._io import frame_order, load_array, read_text
 from stagetrack.errors import DataError
 from stagetrack.task import Task
 from stagetrack.trial import Trial, make_trial
@@ -25,6 +25,7 @@ UPPER_JOINTS = 23
 ARM_JOINTS = 14
 RAW_JOINTS = 32
 RAW_COLUMNS = "BodyID JointID Confidence X Y Z Qw Qx Qy Qz X2DColor Y2DColor X2DDepth Y2DDepth"
+_CONFIDENCE = 2
 _XYZ = slice(3, 6)
 # Ground truth of the feature release and of the raw release.
 _PATTERNS = ("**/GroundTruth/*.txt", "**/IDU*/Labels.txt")
@@ -85,10 +86,23 @@ def read_raw_skeletons(folder: Path) -> np.ndarray:
     columns ``BodyID JointID Confidence X Y Z ...`` (a header row is allowed); the first body is
     the one of the first row. A frame without any body is all NaN.
     """
-    files = sorted((p for p in Path(folder).iterdir() if p.is_file() and not p.name.startswith(".")), key=_frame_order)
+    return read_raw_body(folder)[0]
+
+
+def read_raw_body(folder: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Positions ``(frames, 32, 3)`` and confidence levels ``(frames, 32)`` of the first body, per frame file.
+
+    As :func:`read_raw_skeletons`; the ``Confidence`` column holds Azure Kinect's levels (0 none,
+    1 low, 2 medium, 3 high). A frame without any body has NaN positions and confidence 0.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DataError(f"{folder}: no such folder of Azure Kinect skeleton files")
+    files = sorted((p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")), key=frame_order)
     if not files:
         raise DataError(f"{folder}: no skeleton files (expected one tab-separated file per frame)")
-    return np.stack([_read_skeleton_frame(path) for path in files])
+    frames = np.stack([_read_skeleton_frame(path) for path in files])
+    return frames[..., :3], np.nan_to_num(frames[..., 3])
 
 
 def read_ha4m(folder: Path, task: Task, split: str | None = "split1", with_skeleton: bool = True) -> list[Trial]:
@@ -200,17 +214,12 @@ def _read_coordinate_blocks(path: Path, n_joints: int, what: str) -> np.ndarray:
     return np.ascontiguousarray(array.astype(np.float64).reshape(3, n_joints, -1).transpose(2, 1, 0))
 
 
-def _frame_order(path: Path) -> tuple[int, str]:
-    numbers = re.findall(r"\d+", path.stem)
-    return (int(numbers[-1]) if numbers else -1, path.name)
-
-
 def _read_skeleton_frame(path: Path) -> np.ndarray:
     lines = [line for line in read_text(path, "Azure Kinect skeleton frame").splitlines() if line.strip()]
     if lines and not re.fullmatch(r"\s*[+-]?\d+", lines[0].split("\t")[0]):
         lines = lines[1:]  # the header row
     if not lines:
-        return np.full((RAW_JOINTS, 3), np.nan)
+        return np.full((RAW_JOINTS, 4), np.nan)
     try:
         table = np.loadtxt(lines, delimiter="\t", ndmin=2, comments=None)
     except ValueError as error:
@@ -221,6 +230,7 @@ def _read_skeleton_frame(path: Path) -> np.ndarray:
     joints = body[:, 1].astype(np.int64)
     if sorted(joints) != list(range(RAW_JOINTS)):
         raise DataError(f"{path}: body {int(table[0, 0])} has JointIDs {sorted(set(joints))}, expected 0..31 once each")
-    skeleton = np.empty((RAW_JOINTS, 3))
-    skeleton[joints] = body[:, _XYZ]
+    skeleton = np.empty((RAW_JOINTS, 4))
+    skeleton[joints, :3] = body[:, _XYZ]
+    skeleton[joints, 3] = body[:, _CONFIDENCE]
     return skeleton

@@ -1,0 +1,109 @@
+"""Leave-one-trial-out evaluation of the recognizer, and training with saved checkpoints reused by key.
+
+Each rotation trains a recognizer on every trial but one and predicts the held-out trial; the
+held-out trials' predictions together are one recognizer output (out-of-fold: no trial is predicted
+by a network that saw it), which the HAR benchmark then reads like any released output.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stagetrack.recognition.data import SkeletonTrial
+from stagetrack.recognition.recognizer import SkeletonRecognizer, frame_scores
+
+
+def checkpoint_path(models_dir: Path, recognizer: SkeletonRecognizer, trials: Sequence[SkeletonTrial]) -> Path:
+    """Where the recognizer trained as ``recognizer`` on ``trials`` is saved."""
+    return Path(models_dir) / f"stgcn__{recognizer.layout}__{recognizer.key(trials)}.pt"
+
+
+def load_or_fit(
+    recognizer: SkeletonRecognizer,
+    trials: Sequence[SkeletonTrial],
+    classes: Mapping[int, str],
+    models_dir: Path | None,
+    validation: Sequence[SkeletonTrial] = (),
+    data_dir: Path | None = None,
+    progress: bool = True,
+    notes: Mapping[str, Any] | None = None,
+) -> tuple[SkeletonRecognizer, Path | None, bool]:
+    """The saved recognizer trained as ``recognizer`` would be on ``trials``, or a newly trained and saved one.
+
+    Returns the recognizer, its checkpoint path (None without ``models_dir``) and whether it was loaded.
+    """
+    if models_dir is None:
+        return recognizer.fit(trials, classes, validation, progress), None, False
+    path = checkpoint_path(models_dir, recognizer, trials)
+    if path.exists():
+        return SkeletonRecognizer.load(path, recognizer.layout), path, True
+    recognizer.fit(trials, classes, validation, progress)
+    recognizer.save(path, data_dir=data_dir, trials=trials, notes=notes)
+    return recognizer, path, False
+
+
+@dataclass
+class CrossValidation:
+    """Out-of-fold probabilities by trial and one row of scores per rotation."""
+
+    probabilities: dict[str, np.ndarray] = field(default_factory=dict)
+    rotations: list[dict[str, Any]] = field(default_factory=list)
+
+    def summary(self) -> dict[str, float]:
+        """Mean accuracy and macro F1 over the rotations."""
+        return {k: float(np.mean([r[k] for r in self.rotations])) for k in ("accuracy", "f1")}
+
+    def table(self) -> str:
+        """The rotations as a Markdown table."""
+        lines = [
+            "| held-out trial | trained on | epochs | optimiser steps | frame accuracy (%) | macro F1 (%) |",
+            "| --- | --- | ---: | ---: | ---: | ---: |",
+        ]
+        for r in self.rotations:
+            lines.append(
+                f"| {r['test']} | {', '.join(r['train'])} | {r['epochs']} | {r['steps']} | {r['accuracy']:.1f} | {r['f1']:.1f} |"
+            )
+        mean = self.summary()
+        lines.append(f"| mean | | | | {mean['accuracy']:.1f} | {mean['f1']:.1f} |")
+        return "\n".join(lines) + "\n"
+
+
+def leave_one_trial_out(
+    trials: Sequence[SkeletonTrial],
+    classes: Mapping[int, str],
+    params: Mapping[str, Any],
+    models_dir: Path | None = None,
+    data_dir: Path | None = None,
+    progress: bool = True,
+) -> CrossValidation:
+    """Train on all trials but one, predict that one, for every trial in turn."""
+    result = CrossValidation()
+    for held_out in trials:
+        train = [t for t in trials if t is not held_out]
+        started = time.perf_counter()
+        recognizer, path, loaded = load_or_fit(
+            SkeletonRecognizer(**params), train, classes, models_dir, data_dir=data_dir, progress=progress
+        )
+        trained_s = time.perf_counter() - started
+        started = time.perf_counter()
+        probabilities = recognizer.predict_proba(held_out)
+        result.probabilities[held_out.name] = probabilities
+        scores = frame_scores(held_out.labels, probabilities.argmax(axis=1))
+        result.rotations.append({
+            "test": held_out.name,
+            "train": [t.name for t in train],
+            "epochs": len(recognizer.history_),
+            "steps": recognizer.steps_,
+            **scores,
+            "checkpoint": None if path is None else str(path),
+            "loaded": loaded,
+            "train_seconds": round(trained_s, 1),
+            "predict_seconds": round(time.perf_counter() - started, 1),
+        })
+    return result
