@@ -47,3 +47,46 @@ def trials(ikea):
     from stagetrack.task import builtin_tasks
 
     return read_ground_truth(ikea / "gt_segments.json", read_classes(ikea / "classes.txt"), builtin_tasks("ikea_asm"))
+
+
+@pytest.fixture(scope="session")
+def motion_trials():
+    """Synthetic skeleton trials (labelled synthetic) of the ``ha4m-armskel`` layout at 15 fps, two motion classes.
+
+    Class 1: the right hand swings left-right; class 2: it swings up-down; 1.5-3 s segments in a
+    random order. Returns a function ``make(seed, n_frames=300) -> SkeletonTrial``.
+    """
+    import numpy as np
+
+    from stagetrack.recognition import SkeletonTrial
+    from stagetrack.skeletons import get_layout, make_skeleton
+
+    layout = get_layout("ha4m-armskel")
+    base = np.random.default_rng(42).normal(0, 60, (layout.n_joints, 3))
+    base[layout.scale[0]] += [-180, 0, 0]
+    base[layout.scale[1]] += [180, 0, 0]
+    right_hand = [layout.index(j) for j in ("WRIST_RIGHT", "HAND_RIGHT", "HANDTIP_RIGHT", "THUMB_RIGHT")]
+
+    def make(seed: int, n_frames: int = 300) -> SkeletonTrial:
+        rng = np.random.default_rng(seed)
+        labels = np.concatenate([np.full(rng.integers(22, 45), rng.integers(1, 3)) for _ in range(n_frames // 20)])[:n_frames]
+        phase = 2 * np.pi * 1.2 * np.arange(n_frames) / 15
+        swing = 150 * np.sin(phase)
+        positions = base + rng.normal(0, 5, (n_frames, layout.n_joints, 3))
+        positions[:, right_hand, 0] += np.where(labels == 1, swing, 0)[:, None]
+        positions[:, right_hand, 1] += np.where(labels == 2, swing, 0)[:, None]
+        skeleton = make_skeleton(positions + [0, 0, 2000], None, layout, f"synthetic-motion-{seed}")
+        return SkeletonTrial(f"synthetic-motion-{seed}", skeleton, 15.0, labels)
+
+    return make
+
+
+@pytest.fixture
+def one_torch_thread():
+    """Run torch on one thread: pytest-xdist already runs a worker per core, and spare threads only spin."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)

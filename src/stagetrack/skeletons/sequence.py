@@ -36,11 +36,14 @@ class Skeleton:
         return len(self.positions)
 
 
-def make_skeleton(positions: np.ndarray, confidence: np.ndarray | None, layout: Layout, source: str) -> Skeleton:
+def make_skeleton(
+    positions: np.ndarray, confidence: np.ndarray | None, layout: Layout, source: str, first_frame: int = 0
+) -> Skeleton:
     """A checked skeleton of ``layout``: the right joint count and dimensions, finite coordinates.
 
     Without ``confidence``, a joint at exactly the origin is missing (confidence 0) and every
-    other joint has confidence 1. Errors name ``source``, the frame and the joint.
+    other joint has confidence 1. Errors name ``source``, the frame (counted from ``first_frame``)
+    and the joint.
     """
     positions = np.asarray(positions, dtype=np.float64)
     if positions.ndim != 3 or positions.shape[1:] != (layout.n_joints, layout.dims):
@@ -54,7 +57,7 @@ def make_skeleton(positions: np.ndarray, confidence: np.ndarray | None, layout: 
     if bad.any():
         frame, joint = np.argwhere(bad)[0]
         raise DataError(
-            f"{source}: frame {frame}, joint {joint} ({layout.joints[joint]}): coordinates {positions[frame, joint].tolist()}, "
+            f"{source}: frame {first_frame + frame}, joint {joint} ({layout.joints[joint]}): coordinates {positions[frame, joint].tolist()}, "
             "expected finite numbers (mark a missing joint by confidence 0, or by (0, 0, 0) in a file without confidences)"
         )
     if confidence is None:
