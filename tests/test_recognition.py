@@ -218,3 +218,25 @@ def test_har_commands_report_bad_input_in_one_line(tmp_path):
         "har", "crossval", "--data", str(data), "--layout", "openpose-coco18", "--tasks", "ha4m_gear_train", "--quiet",
     ])
     assert arms.exit_code == 2 and "layout 'openpose-coco18' reads ikea_asm skeletons" in arms.output
+
+
+def test_train_then_predict_commands(tmp_path):
+    data = tmp_path / "ha4m"
+    write_ha4m_like_folder(data, n_trials=4)
+    tiny = ["--param", "width=0.0625", "--param", "fps=5", "--param", "window_s=1", "--param", "epochs=2", "--param", "stride_s=1"]
+    runner = CliRunner()
+    models = tmp_path / "models"
+    trained = runner.invoke(app, ["har", "train", "--data", str(data), "--validation-share", "0.34", "--out", str(models), "--quiet", *tiny])
+    assert trained.exit_code == 0, trained.output
+    (checkpoint,) = models.glob("stgcn__ha4m-upskel__*.pt")
+    sidecar = json.loads(checkpoint.with_suffix(".json").read_text())
+    # 4 trials: 1 test by the random split, then a third of the 3 training trials lent to validation.
+    assert len(sidecar["trained_on"]) == 2 and sidecar["validation"]["n_trials"] == 1 and len(sidecar["test_trials"]) == 1
+    assert not set(sidecar["validation"]["trials"]) & set(sidecar["test_trials"])
+    out = tmp_path / "predictions"
+    predicted = runner.invoke(app, ["har", "predict", "--model", str(checkpoint), "--data", str(data), "--out", str(out), "--name", "ours"])
+    assert predicted.exit_code == 0, predicted.output
+    assert sorted(np.load(out / "ours.probs.npz").files) == [f"IDU900V00{i}" for i in range(1, 5)]
+    assert set(json.loads((out / "ours.json").read_text())["results"]) == {f"IDU900V00{i}" for i in range(1, 5)}
+    missing = runner.invoke(app, ["har", "predict", "--model", str(checkpoint), "--data", str(data), "--trials", "IDU1"])
+    assert missing.exit_code == 2 and "no trial(s) IDU1" in missing.output

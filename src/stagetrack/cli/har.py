@@ -16,6 +16,7 @@ from stagetrack.cli.common import DataOption, SplitOption, TasksOption, command_
 
 har_app = typer.Typer(no_args_is_help=True, help="The ST-GCN recognizer: skeletons to per-frame action probabilities.")
 
+DataDirOption = Annotated[Path, typer.Option("--data", help="dataset folder")]
 LayoutOption = Annotated[str, typer.Option("--layout", help="skeleton layout (see `stagetrack har layouts`)")]
 ParamOption = Annotated[
     Optional[list[str]], typer.Option("--param", help="recognizer parameter NAME=VALUE, repeatable (see `har params`)")
@@ -50,18 +51,25 @@ def har_params() -> None:
 @har_app.command("train")
 @reports_data_errors
 def har_train(
-    data: Annotated[Path, typer.Option("--data", help="dataset folder")],
+    data: DataDirOption,
     layout: LayoutOption = "ha4m-upskel",
     tasks: TasksOption = None,
     split: SplitOption = "random",
     seed: Annotated[int, typer.Option("--seed", help="split seed")] = 0,
+    validation_share: Annotated[
+        float, typer.Option("--validation-share", help="share of training trials held out when the split has no validation trials")
+    ] = 0.1,
     param: ParamOption = None,
     params: ParamsFileOption = None,
     pose_root: PoseRootOption = None,
     out: Annotated[Path, typer.Option("--out", help="folder of saved recognizers")] = Path("models"),
     quiet: QuietOption = False,
 ) -> None:
-    """Train on a split's training trials, stop early on its validation trials; save checkpoint + JSON sidecar."""
+    """Train on a split's training trials, stop early on its validation trials; save checkpoint + JSON sidecar.
+
+    A split without validation trials (HA4M's bundles) lends ``--validation-share`` of its
+    training trials, drawn with the split seed.
+    """
     from stagetrack.recognition.crossval import load_or_fit
     from stagetrack.recognition.recognizer import SkeletonRecognizer
     from stagetrack.splits import split_tasks
@@ -70,6 +78,8 @@ def har_train(
     splits = split_tasks(trials, split, seed)
     train = [t for s in splits.values() for t in s.train]
     validation = [t for s in splits.values() for t in s.validation]
+    if not validation:
+        train, validation = _hold_out(train, validation_share, seed)
     chosen = set(_names(train)) | set(_names(validation))
     skeletons = _read_skeletons(folder, [t for t in trials if t.name in chosen], layout, pose_root)
     recognizer = SkeletonRecognizer(**_recognizer_params(layout, param, params))
@@ -91,7 +101,7 @@ def har_train(
 @reports_data_errors
 def har_predict(
     model: Annotated[Path, typer.Option("--model", help="a recognizer checkpoint (.pt) from `har train`")],
-    data: Annotated[Path, typer.Option("--data", help="dataset folder")],
+    data: DataDirOption,
     tasks: TasksOption = None,
     trials: Annotated[Optional[str], typer.Option("--trials", help="comma-separated trial names; default: all")] = None,
     pose_root: PoseRootOption = None,
@@ -131,7 +141,7 @@ def har_predict(
 @har_app.command("crossval")
 @reports_data_errors
 def har_crossval(
-    data: Annotated[Path, typer.Option("--data", help="dataset folder")],
+    data: DataDirOption,
     layout: LayoutOption = "ha4m-upskel",
     tasks: TasksOption = None,
     param: ParamOption = None,
@@ -217,6 +227,15 @@ def _recognizer_params(layout: str, pairs: Optional[list[str]], path: Optional[P
     if "lr_steps" in settings:
         settings["lr_steps"] = tuple(settings["lr_steps"])
     return settings | {"layout": layout}
+
+
+def _hold_out(trials: list, share: float, seed: int) -> tuple[list, list]:
+    """``trials`` split into (kept, held out), ``round(share * n)`` held out at random (seeded)."""
+    import numpy as np
+
+    order = np.random.default_rng(seed).permutation(len(trials))
+    n = min(round(share * len(trials)), len(trials) - 1)
+    return [trials[i] for i in sorted(order[n:])], [trials[i] for i in sorted(order[:n])]
 
 
 def _names(trials) -> list[str]:

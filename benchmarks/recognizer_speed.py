@@ -1,0 +1,133 @@
+"""Speed of the ST-GCN recognizer on the CPU: live prediction at every camera frame, and training throughput.
+
+    python benchmarks/recognizer_speed.py [--data ../shared/data] [--frames 300] [--train-windows 128]
+
+Runs the paper-sized network (64-128-256 channels) on the real HA4M ``UpSkel`` skeletons of the
+data folder (synthetic skeletons, labelled so, when there are none). Its weights come from one
+short training epoch: speed does not depend on them. Measures
+
+- live inference: :class:`~stagetrack.recognition.online.OnlineRecognizer` fed one 30 fps frame
+  at a time, one 3 s window classified per frame, on 1 and on 2 torch threads (target: >= 30
+  windows/s, one prediction per frame of a 30 fps camera);
+- batch prediction of a whole recording (``predict_proba``, the ``har predict`` path);
+- training throughput in windows/s (forward, backward, optimiser step, augmentation included) for
+  a few batch sizes and network frame rates, on one thread, and from it the time of one epoch on
+  HA4M's full release (the training trials of ``train.split1.bundle``; recording length as the
+  mean of the trials here) at the default one window per 0.5 s of recording.
+
+Prints Markdown tables and the machine load. Figures vary with the load of a shared machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from stagetrack.recognition import SkeletonRecognizer, SkeletonTrial
+from stagetrack.recognition.online import OnlineRecognizer
+
+DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+CLASSES = {i: f"class {i}" for i in range(13)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    parser.add_argument("--frames", type=int, default=300, help="frames fed to the live recognizer per setting")
+    parser.add_argument("--train-windows", type=int, default=128, help="training windows timed per setting")
+    args = parser.parse_args()
+    print(f"`python {shlex.join(sys.argv)}`; load average before: {os.getloadavg()[0]:.2f}\n")
+    trials, where = _trials(args.data)
+    print(f"skeletons: {where}\n")
+
+    recognizer = _briefly_trained(trials[0], fps=15.0)
+    print("| inference | threads | windows/s |\n| --- | ---: | ---: |")
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        rate = _live_rate(recognizer, trials[0], args.frames)
+        print(f"| live, one 3 s window per 30 fps frame (network at 15 fps, 45 frames) | {threads} | {rate:,.1f} |")
+    torch.set_num_threads(1)
+    part = SkeletonTrial(trials[0].name, _head(trials[0], args.frames), trials[0].fps, trials[0].labels[: args.frames])
+    started = time.perf_counter()
+    recognizer.predict_proba(part)
+    print(f"| batch prediction of a recording (`har predict`) | 1 | {args.frames / (time.perf_counter() - started):,.1f} |")
+
+    print("\n| training (network fps, batch) | windows/s | s per epoch, HA4M full release |\n| --- | ---: | ---: |")
+    seconds = _release_seconds(args.data, trials)
+    for fps, batch in ((15.0, 16), (15.0, 64), (30.0, 64)):
+        rate = _training_rate(trials, fps, batch, args.train_windows)
+        windows = seconds / SkeletonRecognizer().stride_s
+        print(f"| {fps:g} fps, batch {batch} | {rate:,.1f} | {windows / rate:,.0f} ({windows:,.0f} windows) |")
+    print(f"\nload average after: {os.getloadavg()[0]:.2f}")
+
+
+def _trials(data: Path) -> tuple[list[SkeletonTrial], str]:
+    """The real HA4M trials with UpSkel skeletons, or synthetic ones."""
+    from stagetrack.datasets import open_data
+    from stagetrack.errors import DataError
+    from stagetrack.recognition import skeleton_trials
+    from stagetrack.skeletons import get_layout
+
+    try:
+        real = open_data(data).trials(["ha4m_gear_train"])
+        return skeleton_trials(real, get_layout("ha4m-upskel")), f"{len(real)} real HA4M trials in {data}"
+    except DataError:
+        return [_synthetic_trial()], "synthetic (no HA4M UpSkel skeletons found)"
+
+
+def _synthetic_trial(n_frames: int = 2600) -> SkeletonTrial:
+    from stagetrack.skeletons import get_layout, make_skeleton
+
+    rng = np.random.default_rng(0)
+    positions = rng.normal(0, 200, (1, 23, 3)) + np.cumsum(rng.normal(0, 3, (n_frames, 23, 3)), axis=0)
+    skeleton = make_skeleton(positions, None, get_layout("ha4m-upskel"), "synthetic skeleton")
+    return SkeletonTrial("synthetic", skeleton, 30.0, rng.integers(0, 13, n_frames))
+
+
+def _head(trial: SkeletonTrial, n: int):
+    from stagetrack.skeletons import Skeleton
+
+    return Skeleton(trial.skeleton.positions[:n], trial.skeleton.confidence[:n], trial.skeleton.source)
+
+
+def _briefly_trained(trial: SkeletonTrial, fps: float, batch_size: int = 16, windows: int = 16) -> SkeletonRecognizer:
+    stride = trial.n_frames / trial.fps / windows
+    return SkeletonRecognizer(fps=fps, epochs=1, batch_size=batch_size, stride_s=stride).fit([trial], CLASSES, progress=False)
+
+
+def _live_rate(recognizer: SkeletonRecognizer, trial: SkeletonTrial, frames: int) -> float:
+    online = OnlineRecognizer(recognizer, trial.fps)
+    positions, confidence = trial.skeleton.positions, trial.skeleton.confidence
+    online.update(positions[0], confidence[0])
+    started = time.perf_counter()
+    for t in range(1, frames + 1):
+        online.update(positions[t], confidence[t])
+    return frames / (time.perf_counter() - started)
+
+
+def _training_rate(trials: list[SkeletonTrial], fps: float, batch: int, windows: int) -> float:
+    torch.set_num_threads(1)
+    total_s = sum(t.n_frames / t.fps for t in trials)
+    started = time.perf_counter()
+    SkeletonRecognizer(fps=fps, epochs=1, batch_size=batch, stride_s=total_s / windows).fit(trials, CLASSES, progress=False)
+    return windows / (time.perf_counter() - started)
+
+
+def _release_seconds(data: Path, trials: list[SkeletonTrial]) -> float:
+    """Seconds of recording in the training trials of HA4M's split1 (mean length of the trials here)."""
+    from stagetrack.datasets.ha4m import read_bundle
+
+    bundle = data / "ha4m" / "train.split1.bundle"
+    n = len(read_bundle(bundle)) if bundle.exists() else 152
+    return n * float(np.mean([t.n_frames / t.fps for t in trials]))
+
+
+if __name__ == "__main__":
+    main()
