@@ -109,8 +109,6 @@ def har_predict(
     name: Annotated[Optional[str], typer.Option("--name", help="recognizer name (default: the checkpoint's layout)")] = None,
 ) -> None:
     """Per-frame class probabilities of every trial, as ``<name>.probs.npz`` and the top-1 results ``<name>.json``."""
-    from rich.progress import Progress
-
     from stagetrack.datasets.recognizers import write_outputs
     from stagetrack.errors import DataError
     from stagetrack.recognition.recognizer import SkeletonRecognizer
@@ -126,12 +124,7 @@ def har_predict(
     if set(classes) != set(recognizer.classes_):
         raise DataError(f"{model}: trained on {len(recognizer.classes_)} classes, the data's dataset has {len(classes)}")
     skeletons = _read_skeletons(folder, found, recognizer.layout, pose_root)
-    probabilities = {}
-    with Progress(console=console, transient=True) as bar:
-        task = bar.add_task("predicting trials", total=len(found))
-        for trial in found:
-            probabilities[trial.name] = recognizer.predict_proba(skeletons[trial.name])
-            bar.advance(task)
+    probabilities = {t.name: recognizer.predict_proba(skeletons[t.name], progress=True) for t in found}
     name = name or f"stgcn-{recognizer.layout}"
     details = f"stagetrack ST-GCN {model.name}, layout {recognizer.layout}, causal={recognizer.causal}"
     for path in write_outputs(out, name, probabilities, recognizer.classes_, details):

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from stagetrack.recognition.data import SkeletonTrial
+from stagetrack.recognition.progress import EpochProgress
 from stagetrack.recognition.recognizer import SkeletonRecognizer, frame_scores
 
 
@@ -84,17 +85,20 @@ def leave_one_trial_out(
 ) -> CrossValidation:
     """Train on all trials but one, predict that one, for every trial in turn."""
     result = CrossValidation()
-    for held_out in trials:
+    report = EpochProgress(progress, what="leave-one-trial-out")
+    for i, held_out in enumerate(trials, start=1):
         train = [t for t in trials if t is not held_out]
+        report.line(f"rotation {i}/{len(trials)}: held out {held_out.name}, training on {', '.join(t.name for t in train)}")
         started = time.perf_counter()
         recognizer, path, loaded = load_or_fit(
             SkeletonRecognizer(**params), train, classes, models_dir, data_dir=data_dir, progress=progress
         )
         trained_s = time.perf_counter() - started
         started = time.perf_counter()
-        probabilities = recognizer.predict_proba(held_out)
+        probabilities = recognizer.predict_proba(held_out, progress=progress)
         result.probabilities[held_out.name] = probabilities
         scores = frame_scores(held_out.labels, probabilities.argmax(axis=1))
+        report.line(f"rotation {i}/{len(trials)}: frame accuracy {scores['accuracy']:.1f} %, macro F1 {scores['f1']:.1f} %")
         result.rotations.append({
             "test": held_out.name,
             "train": [t.name for t in train],

@@ -258,18 +258,23 @@ class SkeletonRecognizer:
 
     # -- prediction ---------------------------------------------------------------------------------
 
-    def predict_proba(self, trial: SkeletonTrial, frames: np.ndarray | None = None) -> np.ndarray:
+    def predict_proba(
+        self, trial: SkeletonTrial, frames: np.ndarray | None = None, progress: bool = False
+    ) -> np.ndarray:
         """Class probabilities ``(frames, n_classes)`` at every frame of ``trial`` (or at ``frames``)."""
         self._check_fitted()
         source = WindowSource.stack([self._features(trial)])
         anchors = np.arange(trial.n_frames) if frames is None else np.asarray(frames)
         offsets = self.offsets(trial.fps)
+        batches = np.array_split(anchors, max(1, math.ceil(len(anchors) / PREDICT_BATCH)))
         self.model_.eval()
         out = []
-        with torch.inference_mode(), one_thread():
-            for batch in np.array_split(anchors, max(1, math.ceil(len(anchors) / PREDICT_BATCH))):
+        with torch.inference_mode(), one_thread(), EpochProgress(progress, what="st-gcn") as bar:
+            bar.epoch(f"predicting {trial.name}", len(batches))
+            for batch in batches:
                 x = source.gather(np.zeros(len(batch), np.int64), batch, offsets)
                 out.append(torch.softmax(self.model_(x), dim=1).numpy())
+                bar.advance()
         return np.concatenate(out).astype(np.float64)
 
     def _check_fitted(self) -> None:
