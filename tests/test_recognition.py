@@ -145,13 +145,18 @@ def test_load_or_fit_reuses_a_saved_recognizer(motion_trials, tmp_path):
     assert elsewhere != path
 
 
-def test_leave_one_trial_out_predicts_each_trial_with_a_network_that_never_saw_it(motion_trials):
+def test_leave_one_trial_out_predicts_each_trial_with_a_network_that_never_saw_it(motion_trials, tmp_path):
     trials = [motion_trials(s, 60) for s in (1, 2, 3)]
-    result = leave_one_trial_out(trials, CLASSES, TINY | {"epochs": 1}, progress=False)
+    result = leave_one_trial_out(trials, CLASSES, TINY | {"epochs": 1}, models_dir=tmp_path, progress=False)
     assert [r["test"] for r in result.rotations] == [t.name for t in trials]
     assert all(r["test"] not in r["train"] and len(r["train"]) == 2 for r in result.rotations)
     assert {k: v.shape for k, v in result.probabilities.items()} == {t.name: (60, 3) for t in trials}
     assert "| mean |" in result.table()
+    # A rerun loads each rotation's checkpoint and its kept held-out predictions.
+    again = leave_one_trial_out(trials, CLASSES, TINY | {"epochs": 1}, models_dir=tmp_path, progress=False)
+    assert all(r["loaded"] for r in again.rotations) and len(list(tmp_path.glob("*.heldout-*.npy"))) == 3
+    for name, probabilities in result.probabilities.items():
+        np.testing.assert_array_equal(again.probabilities[name], probabilities)
 
 
 def write_ha4m_like_folder(root, n_trials=3, frames_per_action=6):

@@ -2,7 +2,9 @@
 
 Each rotation trains a recognizer on every trial but one and predicts the held-out trial; the
 held-out trials' predictions together are one recognizer output (out-of-fold: no trial is predicted
-by a network that saw it), which the HAR benchmark then reads like any released output.
+by a network that saw it), which the HAR benchmark then reads like any released output. With a
+models folder a rerun is cheap: each rotation's checkpoint is found by its key and its held-out
+predictions are kept beside it.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import numpy as np
 
 from stagetrack.recognition.data import SkeletonTrial
 from stagetrack.recognition.progress import EpochProgress
-from stagetrack.recognition.recognizer import SkeletonRecognizer, frame_scores
+from stagetrack.recognition.recognizer import SkeletonRecognizer, fingerprint, frame_scores
 
 
 def checkpoint_path(models_dir: Path, recognizer: SkeletonRecognizer, trials: Sequence[SkeletonTrial]) -> Path:
@@ -95,7 +97,7 @@ def leave_one_trial_out(
         )
         trained_s = time.perf_counter() - started
         started = time.perf_counter()
-        probabilities = recognizer.predict_proba(held_out, progress=progress)
+        probabilities = _held_out_probabilities(recognizer, path, held_out, progress)
         result.probabilities[held_out.name] = probabilities
         scores = frame_scores(held_out.labels, probabilities.argmax(axis=1))
         report.line(f"rotation {i}/{len(trials)}: frame accuracy {scores['accuracy']:.1f} %, macro F1 {scores['f1']:.1f} %")
@@ -111,3 +113,18 @@ def leave_one_trial_out(
             "predict_seconds": round(time.perf_counter() - started, 1),
         })
     return result
+
+
+def _held_out_probabilities(
+    recognizer: SkeletonRecognizer, checkpoint: Path | None, held_out: SkeletonTrial, progress: bool
+) -> np.ndarray:
+    """The held-out trial's probabilities, kept beside the checkpoint so that a rerun does not predict again."""
+    if checkpoint is None:
+        return recognizer.predict_proba(held_out, progress=progress)
+    digest = fingerprint(held_out).rpartition("#")[2]
+    cache = checkpoint.with_name(f"{checkpoint.stem}.heldout-{digest}.npy")
+    if cache.exists():
+        return np.load(cache)
+    probabilities = recognizer.predict_proba(held_out, progress=progress)
+    np.save(cache, probabilities)
+    return probabilities

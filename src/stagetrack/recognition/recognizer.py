@@ -134,7 +134,7 @@ class SkeletonRecognizer:
 
     def key(self, trials: Sequence[SkeletonTrial]) -> str:
         """A short hash of the training trials (names and contents) and the parameters."""
-        return model_key(KIND, self.layout, [_fingerprint(t) for t in trials], self.get_params())
+        return model_key(KIND, self.layout, [fingerprint(t) for t in trials], self.get_params())
 
     # -- fitting ------------------------------------------------------------------------------------
 
@@ -314,7 +314,7 @@ class SkeletonRecognizer:
         description = {k: v for k, v in checkpoint.items() if k != "state_dict"} | {
             "checkpoint": path.name,
             "data_dir": None if data_dir is None else str(data_dir),
-            "trained_on": [_fingerprint(t) for t in trials] or self.train_names_,
+            "trained_on": [fingerprint(t) for t in trials] or self.train_names_,
             "epochs_run": len(self.history_),
             "versions": {"stagetrack": stagetrack.__version__, "torch": torch.__version__, "numpy": np.__version__},
         } | dict(notes or {})
@@ -376,7 +376,7 @@ def _check_labels(trial: SkeletonTrial, n_classes: int) -> None:
         raise DataError(f"{trial.name}: class ids {trial.labels.min()}..{trial.labels.max()}, expected 0..{n_classes - 1}")
 
 
-def _fingerprint(trial: SkeletonTrial) -> str:
+def fingerprint(trial: SkeletonTrial) -> str:
     """The trial's name with a digest of its labels and skeleton."""
     digest = hashlib.sha256(np.ascontiguousarray(trial.skeleton.positions).tobytes())
     if trial.labels is not None:
