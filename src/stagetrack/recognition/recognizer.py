@@ -193,13 +193,10 @@ class SkeletonRecognizer:
                 total = 0.0
                 for batch in np.array_split(drawn, batches):
                     x = self._training_windows(source, trials, trial_of[batch], frame_of[batch], rng)
-                    loss = F.cross_entropy(net(x), torch.from_numpy(labels[batch]))
-                    optimiser.zero_grad()
-                    loss.backward()
-                    optimiser.step()
+                    loss = _step(net, optimiser, x, torch.from_numpy(labels[batch]))
+                    total += loss * len(batch)
                     steps += 1
-                    total += loss.item() * len(batch)
-                    bar.advance(f"loss {loss.item():.3f}")
+                    bar.advance(f"loss {loss:.3f}")
                 schedule.step()
                 record = {"epoch": epoch, "steps": steps, "loss": total / per_epoch, "lr": optimiser.param_groups[0]["lr"]}
                 if validation:
@@ -234,7 +231,7 @@ class SkeletonRecognizer:
         rng: np.random.Generator,
     ) -> torch.Tensor:
         fps = np.array([trials[i].fps for i in trial])
-        # Offsets scale with the trial's frame rate; one offsets row at 1 fps, stretched per window.
+        # Offsets in network frames, stretched per window to the trial's frames (and by the jitter).
         speed = fps / self.fps
         if self.augment:
             speed = speed * rng.uniform(1 - self.speed, 1 + self.speed, len(trial))
@@ -350,6 +347,15 @@ class SkeletonRecognizer:
         recognizer.steps_ = checkpoint["steps"]
         recognizer.validation_ = checkpoint["validation"]
         return recognizer
+
+
+def _step(net: STGCN, optimiser: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor) -> float:
+    """One optimiser step on a batch; its mean cross-entropy."""
+    loss = F.cross_entropy(net(x), y)
+    optimiser.zero_grad()
+    loss.backward()
+    optimiser.step()
+    return loss.item()
 
 
 def frame_scores(truth: np.ndarray, predicted: np.ndarray) -> dict[str, float]:
