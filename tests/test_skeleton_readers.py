@@ -93,3 +93,14 @@ def test_skeleton_file_with_wrong_joint_count_or_frames_is_a_clear_error(tmp_pat
         skeleton_trials([trial], get_layout("ha4m-upskel"))
     with pytest.raises(DataError, match=r"needs the folder of the OpenPose files"):
         skeleton_trials([trial], get_layout("openpose-body25"))
+
+
+def test_ikea_asm_pose_files_are_found_below_the_pose_root(tmp_path):
+    task = load_task("lack_side_table")
+    trial = make_trial(task, "Lack_Side_Table/0001_scan", np.zeros(3, np.int64), 25)
+    folder = tmp_path / "Lack_Side_Table" / "0001_scan" / "dev3" / "predictions" / "pose2d" / "openpose"
+    for frame in range(3):
+        write_keypoints(folder, frame, [person(25, frame, 0.9)])
+    (loaded,) = skeleton_trials([trial], get_layout("openpose-body25"), pose_root=tmp_path)
+    assert loaded.skeleton.positions[:, 0, 0].tolist() == [0, 1, 2] and loaded.fps == 25
+    assert loaded.labels.tolist() == [0, 0, 0]
