@@ -22,9 +22,11 @@ from stagetrack.recognition.progress import EpochProgress
 from stagetrack.recognition.recognizer import SkeletonRecognizer, fingerprint, frame_scores
 
 
-def checkpoint_path(models_dir: Path, recognizer: SkeletonRecognizer, trials: Sequence[SkeletonTrial]) -> Path:
-    """Where the recognizer trained as ``recognizer`` on ``trials`` is saved."""
-    return Path(models_dir) / f"stgcn__{recognizer.layout}__{recognizer.key(trials)}.pt"
+def checkpoint_path(
+    models_dir: Path, recognizer: SkeletonRecognizer, trials: Sequence[SkeletonTrial], validation: Sequence[SkeletonTrial] = ()
+) -> Path:
+    """Where the recognizer trained as ``recognizer`` on ``trials`` (stopped early on ``validation``) is saved."""
+    return Path(models_dir) / f"stgcn__{recognizer.layout}__{recognizer.key(trials, validation)}.pt"
 
 
 def load_or_fit(
@@ -43,7 +45,7 @@ def load_or_fit(
     """
     if models_dir is None:
         return recognizer.fit(trials, classes, validation, progress), None, False
-    path = checkpoint_path(models_dir, recognizer, trials)
+    path = checkpoint_path(models_dir, recognizer, trials, validation)
     if path.exists():
         return SkeletonRecognizer.load(path, recognizer.layout), path, True
     recognizer.fit(trials, classes, validation, progress)

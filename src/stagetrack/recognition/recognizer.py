@@ -132,9 +132,13 @@ class SkeletonRecognizer:
         """Offsets of a window's frames from its anchor, in frames of a recording at ``trial_fps``."""
         return frame_offsets(self.window_frames, trial_fps / self.fps, self.causal)
 
-    def key(self, trials: Sequence[SkeletonTrial]) -> str:
-        """A short hash of the training trials (names and contents) and the parameters."""
-        return model_key(KIND, self.layout, [fingerprint(t) for t in trials], self.get_params())
+    def key(self, trials: Sequence[SkeletonTrial], validation: Sequence[SkeletonTrial] = ()) -> str:
+        """A short hash of the training and validation trials (names and contents) and the parameters."""
+        params = self.get_params()
+        if validation:
+            # Early stopping makes the network depend on the validation trials too.
+            params = params | {"validation": sorted(fingerprint(t) for t in validation)}
+        return model_key(KIND, self.layout, [fingerprint(t) for t in trials], params)
 
     # -- fitting ------------------------------------------------------------------------------------
 
