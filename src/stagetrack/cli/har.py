@@ -57,7 +57,8 @@ def har_train(
     split: SplitOption = "random",
     seed: Annotated[int, typer.Option("--seed", help="split seed")] = 0,
     validation_share: Annotated[
-        float, typer.Option("--validation-share", help="share of training trials held out when the split has no validation trials")
+        float,
+        typer.Option("--validation-share", help="share of training trials held out when the split has no validation trials"),
     ] = 0.1,
     param: ParamOption = None,
     params: ParamsFileOption = None,
@@ -161,7 +162,8 @@ def har_crossval(
     record = {"command": command_line(), "params": settings, "rotations": result.rotations, "mean": result.summary()}
     (out / "crossval.json").write_text(json.dumps(record, indent=2) + "\n")
     print(table)
-    console.print(f"[green]wrote[/green] {out / 'predictions' / name}.{{json,probs.npz}}, crossval.md, crossval.json", highlight=False)
+    written = f"{out / 'predictions' / name}.{{json,probs.npz}}, crossval.md, crossval.json"
+    console.print(f"[green]wrote[/green] {written}", highlight=False)
     console.print(f"next: stagetrack bench har --data {data} --predictions {out / 'predictions' / name}", highlight=False)
 
 

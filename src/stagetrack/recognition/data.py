@@ -64,10 +64,8 @@ def skeleton_trials(
     ``pose_root`` (OpenPose layouts only) is the folder below which ``pose_dir`` names each
     trial's keypoint folder.
     """
-    return [
-        SkeletonTrial(trial.name, _checked_length(read_trial_skeleton(trial, layout, pose_root, pose_dir), trial), trial.fps, trial_labels(trial))
-        for trial in trials
-    ]
+    skeletons = [_checked_length(read_trial_skeleton(t, layout, pose_root, pose_dir), t) for t in trials]
+    return [SkeletonTrial(t.name, s, t.fps, trial_labels(t)) for t, s in zip(trials, skeletons)]
 
 
 def read_trial_skeleton(
@@ -76,7 +74,8 @@ def read_trial_skeleton(
     """The skeleton of one trial in ``layout``, from the files its dataset keeps beside the ground truth."""
     if layout.name.startswith("openpose"):
         if pose_root is None:
-            raise DataError(f"{trial.source or trial.name}: layout {layout.name!r} needs the folder of the OpenPose files (--pose-root)")
+            where = trial.source or trial.name
+            raise DataError(f"{where}: layout {layout.name!r} needs the folder of the OpenPose files (--pose-root)")
         return read_openpose_folder(Path(pose_root) / pose_dir.format(trial=trial.name), layout)
     if layout.name not in _HA4M_READERS:
         raise DataError(f"{trial.name}: no reader of layout {layout.name!r} for this dataset")
@@ -87,7 +86,9 @@ def _feature_array(folder: str, read: Callable[[Path], np.ndarray]) -> Callable[
     def reader(ground_truth: Path, name: str, layout: Layout) -> Skeleton:
         path = ground_truth.parent.parent / folder / f"{name}.npy"
         if not path.is_file():
-            raise DataError(f"{path}: no {folder} skeleton for trial {name!r} (layout {layout.name!r}; the raw release needs azure-kinect)")
+            raise DataError(
+                f"{path}: no {folder} skeleton for trial {name!r} (layout {layout.name!r}; the raw release needs azure-kinect)"
+            )
         return make_skeleton(read(path), None, layout, str(path))
 
     return reader

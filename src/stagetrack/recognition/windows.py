@@ -53,7 +53,9 @@ class WindowSource:
         return self.features[torch.from_numpy(rows)].permute(0, 3, 1, 2).contiguous()
 
 
-def augment(windows: torch.Tensor, dims: int, rng: np.random.Generator, rotation_deg: float, scale: float, shift: float) -> torch.Tensor:
+def augment(
+    windows: torch.Tensor, dims: int, rng: np.random.Generator, rotation_deg: float, scale: float, shift: float
+) -> torch.Tensor:
     """Windows with a random rotation, scale and shift each (one per window, as ST-GCN's ``random_move``).
 
     3D skeletons turn about the camera's vertical (y) axis, 2D ones in the image plane. Masked

@@ -57,14 +57,17 @@ def make_skeleton(
     if bad.any():
         frame, joint = np.argwhere(bad)[0]
         raise DataError(
-            f"{source}: frame {first_frame + frame}, joint {joint} ({layout.joints[joint]}): coordinates {positions[frame, joint].tolist()}, "
+            f"{source}: frame {first_frame + frame}, joint {joint} ({layout.joints[joint]}): "
+            f"coordinates {positions[frame, joint].tolist()}, "
             "expected finite numbers (mark a missing joint by confidence 0, or by (0, 0, 0) in a file without confidences)"
         )
     if confidence is None:
         confidence = (positions != 0).any(axis=2).astype(np.float64)
     confidence = np.asarray(confidence, dtype=np.float64)
     if confidence.shape != positions.shape[:2] or not np.isfinite(confidence).all():
-        raise DataError(f"{source}: confidences of shape {confidence.shape}, expected finite values of shape {positions.shape[:2]}")
+        raise DataError(
+            f"{source}: confidences of shape {confidence.shape}, expected finite values of shape {positions.shape[:2]}"
+        )
     return Skeleton(positions, confidence, source)
 
 
