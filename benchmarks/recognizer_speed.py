@@ -7,15 +7,17 @@ data folder (synthetic skeletons, labelled so, when there are none). Its weights
 short training epoch: speed does not depend on them. Measures
 
 - live inference: :class:`~stagetrack.recognition.online.OnlineRecognizer` fed one 30 fps frame
-  at a time, one 3 s window classified per frame, on 1 and on 2 torch threads (target: >= 30
-  windows/s, one prediction per frame of a 30 fps camera);
+  at a time, one 3 s window classified per frame, on 1 and on 2 torch threads, and in bfloat16
+  (target: >= 30 windows/s, one prediction per frame of a 30 fps camera);
 - batch prediction of a whole recording (``predict_proba``, the ``har predict`` path);
 - training throughput in windows/s (forward, backward, optimiser step, augmentation included) for
   a few batch sizes and network frame rates, on one thread, and from it the time of one epoch on
   HA4M's full release (the training trials of ``train.split1.bundle``; recording length as the
   mean of the trials here) at the default one window per 0.5 s of recording.
 
-Prints Markdown tables and the machine load. Figures vary with the load of a shared machine.
+Prints Markdown tables and the machine load. Each rate is given per second of wall time and per
+second of the process's CPU time: on a shared machine the first falls with the load, the second
+says what a core of its own would give (for one thread; with two, CPU time adds up both).
 """
 
 from __future__ import annotations
@@ -48,23 +50,25 @@ def main() -> None:
     print(f"skeletons: {where}\n")
 
     recognizer = _briefly_trained(trials[0], fps=15.0)
-    print("| inference | threads | windows/s |\n| --- | ---: | ---: |")
-    for threads in (1, 2):
+    print("| inference | threads | windows/s (wall) | windows/s (CPU) |\n| --- | ---: | ---: | ---: |")
+    for threads, bfloat16 in ((1, False), (2, False), (1, True)):
         torch.set_num_threads(threads)
-        rate = _live_rate(recognizer, trials[0], args.frames)
-        print(f"| live, one 3 s window per 30 fps frame (network at 15 fps, 45 frames) | {threads} | {rate:,.1f} |")
+        wall, cpu = _rates(args.frames, lambda: _live(recognizer, trials[0], args.frames, bfloat16))
+        what = "live, one 3 s window per 30 fps frame (15 fps, 45 frames)" + (", bfloat16" if bfloat16 else "")
+        print(f"| {what} | {threads} | {wall:,.1f} | {cpu:,.1f} |")
     torch.set_num_threads(1)
     part = SkeletonTrial(trials[0].name, _head(trials[0], args.frames), trials[0].fps, trials[0].labels[: args.frames])
-    started = time.perf_counter()
-    recognizer.predict_proba(part)
-    print(f"| batch prediction of a recording (`har predict`) | 1 | {args.frames / (time.perf_counter() - started):,.1f} |")
+    wall, cpu = _rates(args.frames, lambda: recognizer.predict_proba(part))
+    print(f"| batch prediction of a recording (`har predict`) | 1 | {wall:,.1f} | {cpu:,.1f} |")
 
-    print("\n| training (network fps, batch) | windows/s | s per epoch, HA4M full release |\n| --- | ---: | ---: |")
-    seconds = _release_seconds(args.data, trials)
+    print(
+        "\n| training, 1 thread (network fps, batch) | windows/s (wall) | windows/s (CPU) "
+        "| one epoch of the HA4M full release at the CPU rate |\n| --- | ---: | ---: | ---: |"
+    )
+    windows = _release_seconds(args.data, trials) / SkeletonRecognizer().stride_s
     for fps, batch in ((15.0, 16), (15.0, 64), (30.0, 64)):
-        rate = _training_rate(trials, fps, batch, args.train_windows)
-        windows = seconds / SkeletonRecognizer().stride_s
-        print(f"| {fps:g} fps, batch {batch} | {rate:,.1f} | {windows / rate:,.0f} ({windows:,.0f} windows) |")
+        wall, cpu = _rates(args.train_windows, lambda: _train(trials, fps, batch, args.train_windows))
+        print(f"| {fps:g} fps, batch {batch} | {wall:,.1f} | {cpu:,.1f} | {windows / cpu / 60:,.0f} min ({windows:,.0f} windows) |")
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
 
 
@@ -102,22 +106,22 @@ def _briefly_trained(trial: SkeletonTrial, fps: float, batch_size: int = 16, win
     return SkeletonRecognizer(fps=fps, epochs=1, batch_size=batch_size, stride_s=stride).fit([trial], CLASSES, progress=False)
 
 
-def _live_rate(recognizer: SkeletonRecognizer, trial: SkeletonTrial, frames: int) -> float:
-    online = OnlineRecognizer(recognizer, trial.fps)
-    positions, confidence = trial.skeleton.positions, trial.skeleton.confidence
-    online.update(positions[0], confidence[0])
-    started = time.perf_counter()
-    for t in range(1, frames + 1):
-        online.update(positions[t], confidence[t])
-    return frames / (time.perf_counter() - started)
+def _rates(n: int, work) -> tuple[float, float]:
+    """``n`` items done by ``work()`` per second of wall time and per second of this process's CPU time."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    work()
+    return n / (time.perf_counter() - wall), n / (time.process_time() - cpu)
 
 
-def _training_rate(trials: list[SkeletonTrial], fps: float, batch: int, windows: int) -> float:
-    torch.set_num_threads(1)
+def _live(recognizer: SkeletonRecognizer, trial: SkeletonTrial, frames: int, bfloat16: bool) -> None:
+    online = OnlineRecognizer(recognizer, trial.fps, bfloat16=bfloat16)
+    for t in range(frames):
+        online.update(trial.skeleton.positions[t], trial.skeleton.confidence[t])
+
+
+def _train(trials: list[SkeletonTrial], fps: float, batch: int, windows: int) -> None:
     total_s = sum(t.n_frames / t.fps for t in trials)
-    started = time.perf_counter()
     SkeletonRecognizer(fps=fps, epochs=1, batch_size=batch, stride_s=total_s / windows).fit(trials, CLASSES, progress=False)
-    return windows / (time.perf_counter() - started)
 
 
 def _release_seconds(data: Path, trials: list[SkeletonTrial]) -> float:

@@ -67,6 +67,8 @@ def test_online_recognizer_gives_the_batch_outputs(trained, motion_trials):
     online = OnlineRecognizer(trained, trial.fps)
     stream = np.stack([online.update(p) for p in trial.skeleton.positions])
     np.testing.assert_allclose(stream, trained.predict_proba(trial), atol=1e-5)
+    fast = OnlineRecognizer(trained, trial.fps, bfloat16=True)
+    np.testing.assert_allclose(np.stack([fast.update(p) for p in trial.skeleton.positions[:20]]), stream[:20], atol=2e-2)
     broken = trial.skeleton.positions[0].copy()
     broken[2, 0] = np.nan
     with pytest.raises(DataError, match=r"live skeleton: frame 60, joint 2 \(ELBOW_LEFT\): coordinates \[nan"):

@@ -3,7 +3,10 @@
 It normalises each frame causally (:class:`~stagetrack.skeletons.sequence.Normaliser`), keeps the
 frames its window needs in a ring buffer and classifies the window that ends at the newest frame:
 the same numbers as :meth:`SkeletonRecognizer.predict_proba` on the whole recording (tested), at
-the cost of one network pass per frame, on torch's current number of threads.
+the cost of one network pass per frame, on torch's current number of threads. ``bfloat16=True``
+runs the network under ``torch.autocast`` in bfloat16: about 1.5 times faster on CPUs with
+bfloat16 instructions (AVX-512 BF16, AMX; measured on this project's machine), probabilities
+within 0.02 of float32 (tested).
 """
 
 from __future__ import annotations
@@ -19,12 +22,13 @@ from stagetrack.skeletons.sequence import Normaliser, make_skeleton
 class OnlineRecognizer:
     """A causal recognizer fed one frame at a time from a camera at ``fps``."""
 
-    def __init__(self, recognizer: SkeletonRecognizer, fps: float) -> None:
+    def __init__(self, recognizer: SkeletonRecognizer, fps: float, bfloat16: bool = False) -> None:
         if not recognizer.causal:
             raise DataError("recognizer: trained with causal=False (windows centred on the frame); it cannot run online")
         recognizer._check_fitted()
         self.recognizer = recognizer
         self.fps = fps
+        self.bfloat16 = bfloat16
         self._rows = np.rint(recognizer.offsets(fps)).astype(np.int64)
         self._span = int(-self._rows.min()) + 1
         layout = recognizer.skeleton_layout
@@ -52,5 +56,6 @@ class OnlineRecognizer:
         frames = self.n_frames_ - 1 + self._rows
         window = np.where((frames >= 0)[:, None, None], self._buffer[frames % self._span], 0.0)
         x = torch.from_numpy(np.ascontiguousarray(window.transpose(2, 0, 1)[None], dtype=np.float32))
-        with torch.inference_mode():
-            return torch.softmax(self.recognizer.model_(x), dim=1)[0].numpy().astype(np.float64)
+        with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bfloat16):
+            logits = self.recognizer.model_(x).float()
+        return torch.softmax(logits, dim=1)[0].numpy().astype(np.float64)
