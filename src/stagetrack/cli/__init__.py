@@ -6,8 +6,8 @@ import typer
 
 from stagetrack.cli.bench import bench_app, reproduce
 from stagetrack.cli.data import data_app, tasks_app
-from stagetrack.cli.live import replay, serve, state
 from stagetrack.cli.har import har_app
+from stagetrack.cli.live import replay, serve, state
 from stagetrack.cli.train import train
 
 app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False, help=__doc__)
