@@ -1,27 +1,44 @@
 """Frames per second of every registered tracker on one core, with hard and with soft input.
 
-    python benchmarks/speed.py [--methods baseline hmm ...] [--frames 100000] [--task ha4m_gear_train]
+    python benchmarks/speed.py [--methods baseline hmm ...] [--frames 100000] [--task ha4m_gear_train] [--out DIR]
 
 The input is noisy synthetic trials of the task (every step's action for 1-4 s, 10 % of the
 frames replaced by another action), tiled to the requested number of frames. Online trackers are
 timed through their ``update`` loop, offline ones through ``predict``, one trial at a time.
-Prints a Markdown table.
+
+What the per-frame input check of ``update`` costs: each online tracker is timed again with the
+check bypassed (the protocol's ``_observation`` replaced by the identity; for the rule trackers,
+which check inline, ``_observe`` replaced by the same run counting without the checks), the two
+timings interleaved over ``--repeats`` rounds, best of each kept; the check's share is
+``1 - checked rate / unchecked rate``. A bypass that leaves a check in place is detected (the
+tracker still rejects an out-of-range action) and reported as missing rather than as free.
+
+Prints a Markdown table; ``--out DIR`` also writes ``DIR/results.csv`` and ``DIR/config.json``
+(command, versions, machine load), the run folder that ``benchmarks/readme_tables.py`` reads.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
+import json
+import os
 import shlex
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from threadpoolctl import threadpool_limits
 
 from stagetrack.durations import fit_durations
+from stagetrack.errors import DataError
 from stagetrack.observations import add_noise
+from stagetrack.run_folder import package_versions
 from stagetrack.task import Task, load_task
 from stagetrack.trackers import TRACKERS, Tracker, make_tracker
+from stagetrack.trackers.baseline import CONFIRMING_FRAMES, _RuleTracker
 from stagetrack.trial import Trial, make_trial
 
 NOISE_LEVEL = 0.1
@@ -69,18 +86,66 @@ def frames_per_second(tracker: Tracker, trials: list[np.ndarray]) -> float:
     return sum(len(o) for o in trials) / (time.perf_counter() - start)
 
 
+def unchecked(tracker: Tracker) -> Tracker | None:
+    """A copy of an online tracker with its per-frame input check bypassed, or None if the check stays."""
+    copied = copy.deepcopy(tracker)
+    if isinstance(copied, _RuleTracker):
+        copied._observe = lambda observation: _count_run(copied, observation)
+    else:
+        copied._observation = lambda observation, nan_check=True: observation
+    copied.reset()
+    try:
+        copied.update(copied.task.n_actions)  # out of range: only a check would call this a DataError
+    except DataError:
+        return None
+    except Exception:  # noqa: BLE001 - unchecked, the tracker fails however its arithmetic fails
+        pass
+    return copied
+
+
+def _count_run(tracker: _RuleTracker, observation) -> int:
+    """The rule trackers' ``_observe`` without its checks: the action, and the run of equal frames."""
+    action = observation if type(observation) is int else int(observation.argmax())
+    if action == tracker.last_action_:
+        tracker.run_length_ = min(tracker.run_length_ + 1, CONFIRMING_FRAMES)
+    else:
+        tracker.last_action_ = action
+        tracker.run_length_ = 1
+    return action
+
+
+def timed(tracker: Tracker, inputs: dict[str, list], repeats: int) -> list[dict]:
+    """Frames per second per input kind, with the input check's share of an update where it can be bypassed."""
+    bypassed = unchecked(tracker) if tracker.online else None
+    rows = []
+    for kind, observations in inputs.items():
+        checked, free = [], []
+        for _ in range(repeats):
+            checked.append(frames_per_second(tracker, observations))
+            if bypassed is not None:
+                free.append(frames_per_second(bypassed, observations))
+        rate = max(checked)
+        share = 1 - rate / max(free) if free else float("nan")
+        rows.append({"method": tracker.name, "input": kind, "frames_per_s": rate,
+                     "unchecked_frames_per_s": max(free) if free else float("nan"), "check_share": share})
+    return rows
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--methods", nargs="+", default=list(TRACKERS), choices=list(TRACKERS), metavar="METHOD")
     parser.add_argument("--frames", type=int, default=100_000, help="frames of input per run (default 100000)")
     parser.add_argument("--task", default="ha4m_gear_train", help="built-in task name or task file")
+    parser.add_argument("--repeats", type=int, default=3, help="timing rounds, best kept (default 3)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, help="run folder to write results.csv and config.json to")
     return parser.parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> None:
     """Time every requested method and print the table, the notes and the command line."""
     args = parse_args(argv)
+    load = os.getloadavg()[0]
     rng = np.random.default_rng(args.seed)
     task = load_task(args.task)
     trials = [walk_trial(task, f"speed-{i}", rng) for i in range(N_TRAINING_TRIALS)]
@@ -97,15 +162,24 @@ def main(argv: list[str] | None = None) -> None:
         with threadpool_limits(1):
             if "torch" in sys.modules:
                 sys.modules["torch"].set_num_threads(1)
-            rows += [(method, kind, frames_per_second(tracker, obs)) for kind, obs in inputs.items()]
+            rows += timed(tracker, inputs, args.repeats)
 
+    command = shlex.join(["python", *sys.argv])
     print(f"{task.name}: {args.frames} frames, {task.n_steps} steps, {task.n_actions} actions, one thread\n")
-    print("| method | input | frames/s |\n| --- | --- | ---: |")
-    for method, kind, rate in rows:
-        print(f"| {method} | {kind} | {rate:,.0f} |")
+    print("| method | input | frames/s | input check |\n| --- | --- | ---: | ---: |")
+    for row in rows:
+        share = "–" if row["check_share"] != row["check_share"] else f"{100 * row['check_share']:.1f} %"
+        print(f"| {row['method']} | {row['input']} | {row['frames_per_s']:,.0f} | {share} |")
     for note in notes:
         print(f"\n- {note}")
-    print(f"\ncommand: {shlex.join(['python', *sys.argv])}")
+    print(f"\ncommand: {command}")
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        pd.DataFrame(rows).to_csv(args.out / "results.csv", index=False)
+        meta = {"command": command, "task": task.name, "frames": args.frames, "repeats": args.repeats,
+                "notes": notes, "versions": package_versions(), "cpu_count": os.cpu_count(),
+                "load_average_1min": load}
+        (args.out / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -79,9 +79,11 @@ def test_synthetic_default_runs_and_is_reproducible(tmp_path):
     second = run_benchmark(load_config(None, out=tmp_path / "b", **options), progress=False)
     pd.testing.assert_frame_equal(first.per_trial, second.per_trial)
     assert first.per_trial["dataset"].str.startswith("synthetic-").all()
-    assert set(first.per_trial["task"]) == {"ha4m_gear_train", *LACK}
-    matrix = first.confusions[("lack_side_table", "0.0", "baseline")]
-    side_test_frames = first.per_trial.query("task == 'lack_side_table' and condition == '0.0' and method == 'baseline'")
+    assert set(first.per_trial["task"]) == {f"synthetic_{name}" for name in ["ha4m_gear_train", *LACK]}
+    matrix = first.confusions[("synthetic_lack_side_table", "0.0", "baseline")]
+    side_test_frames = first.per_trial.query(
+        "task == 'synthetic_lack_side_table' and condition == '0.0' and method == 'baseline'"
+    )
     assert matrix.shape == (11, 11) and matrix.sum() > 0 and len(side_test_frames) > 0
 
 
@@ -137,14 +139,14 @@ def test_train_saves_models_that_the_benchmark_then_loads(tmp_path):
     config = tmp_path / "tiny.yaml"
     config.write_text("method_params:\n  task-lstm: {hidden: 8, layers: 1, fc: 8, epochs: 1}\nsynthetic_trials: 5\n")
     output = invoke("train", "--method", "task-lstm", "--config", config, "--tasks", "lack_side_table",
-                    "--out", models).output
+                    "--models", models).output
     assert "saved" in output
     invoke("bench", "noise", "--config", config, "--methods", "task-lstm", "--tasks", "lack_side_table",
            "--noise", "0", "--seeds", 1, "--models", models, "--out", tmp_path / "run", "--jobs", 1)
     checkpoints = sorted(models.rglob("*.pt"))
     assert len(checkpoints) == 1 and checkpoints[0].with_suffix(".json").exists()
     sidecar = json.loads(checkpoints[0].with_suffix(".json").read_text())
-    assert sidecar["split_seed"] == 0 and sidecar["split"] == "random" and sidecar["task"] == "lack_side_table"
+    assert sidecar["split_seed"] == 0 and sidecar["split"] == "random" and sidecar["task"] == "synthetic_lack_side_table"
     stamp = checkpoints[0].stat().st_mtime_ns
     invoke("bench", "noise", "--config", config, "--methods", "task-lstm", "--tasks", "lack_side_table",
            "--noise", "0", "--seeds", 1, "--models", models, "--out", tmp_path / "again", "--jobs", 1)

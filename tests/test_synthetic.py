@@ -13,8 +13,9 @@ from stagetrack.datasets.synthetic import (
     synthetic_trials,
 )
 from stagetrack.durations import fit_durations
+from stagetrack.errors import DataError
 from stagetrack.steps import align
-from stagetrack.task import builtin_task_names
+from stagetrack.task import builtin_task_names, load_task
 
 
 def test_builtin_profiles_cover_every_builtin_task_and_were_calibrated():
@@ -53,10 +54,23 @@ def test_deviation_rates_show_up_in_the_alignment(skip, extra):
     assert skips == pytest.approx(skip, abs=0.07) and extras == pytest.approx(extra, abs=0.07)
 
 
-def test_default_dataset_has_every_task():
+def test_default_dataset_has_every_task_labelled_synthetic():
     trials = synthetic_dataset(n_trials=5)
-    assert sorted({t.task.name for t in trials}) == builtin_task_names()
+    assert sorted({t.task.name for t in trials}) == [f"synthetic_{name}" for name in builtin_task_names()]
     assert len(trials) == 5 * len(builtin_task_names())
+    side = next(t for t in trials if t.task.name == "synthetic_lack_side_table")
+    assert side.task.title == "Lack Side Table (synthetic)" and side.task.dataset == "synthetic-ikea_asm"
+    assert side.name.startswith("synthetic/lack_side_table/")
+    # The renamed task keeps the built-in one's vocabulary and steps.
+    assert side.task.steps == load_task("lack_side_table").steps and side.task.action_index(21) == 2
+
+
+def test_tasks_are_chosen_by_built_in_name_with_or_without_the_prefix():
+    by_name = synthetic_dataset(3, tasks=["lack_tv_bench"])
+    prefixed = synthetic_dataset(3, tasks=["synthetic_lack_tv_bench"])
+    assert [t.name for t in by_name] == [t.name for t in prefixed]
+    with pytest.raises(DataError, match="no synthetic profile for task.*kallax"):
+        synthetic_dataset(3, tasks=["kallax"])
 
 
 @pytest.mark.realdata

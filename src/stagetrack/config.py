@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any, Literal
 
@@ -10,11 +11,21 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from stagetrack.errors import DataError
 from stagetrack.splits import SplitKind
-from stagetrack.task import describe_validation_error
 from stagetrack.trackers import TRACKERS
 
 PAPER_METHODS = ["baseline", "baseline-prob", "hmm", "hmm-viterbi", "task-lstm", "action-lstm"]
 TORCH_FREE_METHODS = [m for m in PAPER_METHODS if "lstm" not in m]
+
+
+#: Where networks are saved and found again when no models folder is given (relative to the working folder).
+DEFAULT_MODELS_DIR = Path("runs/models")
+#: Command-line flags of the fields whose flag is not ``--`` + the field name with dashes.
+FLAGS = {"n_jobs": "--jobs", "models_dir": "--models"}
+
+
+def default_jobs() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def default_methods() -> list[str]:
@@ -45,34 +56,44 @@ class BenchConfig(BaseModel):
     synthetic_trials: int = Field(default=40, ge=2)
     synthetic_seed: int = 0
     ha4m_split: str = "split1"
-    models_dir: Path | None = None
-    n_jobs: int = -1
-    out: Path | None = Field(default=None, description="run folder; default runs/noise or runs/har-<predictions>")
+    models_dir: Path | None = Field(
+        default=DEFAULT_MODELS_DIR, description="saved networks: loaded when trained on the same data and parameters; None: always train"
+    )
+    n_jobs: int = Field(default_factory=default_jobs, ge=1, description="worker processes")
+    out: Path | None = Field(
+        default=None, description="run folder; default runs/noise, runs/har-<predictions>, runs/synthetic-noise"
+    )
 
     @field_validator("methods")
     @classmethod
     def _known_methods(cls, methods: list[str]) -> list[str]:
         unknown = [m for m in methods if m not in TRACKERS]
         if unknown:
-            raise ValueError(f"unknown methods {unknown}; expected some of {list(TRACKERS)}")
+            raise ValueError(f"unknown method(s) {', '.join(unknown)}; expected some of {', '.join(TRACKERS)}")
         return methods
 
     @model_validator(mode="after")
     def _default_out(self) -> BenchConfig:
         if self.out is None:
-            self.out = Path("runs") / ("noise" if self.kind == "noise" else f"har-{self.predictions}")
+            name = "noise" if self.kind == "noise" else f"har-{self.predictions}"
+            self.out = Path("runs") / (name if self.data is not None else f"synthetic-{name}")
         return self
 
     @field_validator("noise")
     @classmethod
     def _noise_levels(cls, levels: list[float]) -> list[float]:
-        if not levels or any(not 0 <= p <= 1 for p in levels):
-            raise ValueError("noise levels must be a non-empty list of numbers in [0, 1]")
+        outside = [p for p in levels if not 0 <= p <= 1]
+        if not levels or outside:
+            raise ValueError(f"noise levels must lie in [0, 1], got {', '.join(map(str, outside)) or 'none'}")
         return levels
 
 
 def load_config(path: Path | None, **overrides: Any) -> BenchConfig:
-    """A configuration from an optional YAML file, with command-line values taking precedence."""
+    """A configuration from an optional YAML file, with command-line values taking precedence.
+
+    An invalid value is a :class:`DataError` naming the flag it came from (``--jobs must be ≥ 1``)
+    or the file and field.
+    """
     raw: dict[str, Any] = {}
     if path is not None:
         try:
@@ -83,8 +104,29 @@ def load_config(path: Path | None, **overrides: Any) -> BenchConfig:
             raise DataError(f"{path}: not valid YAML: {error}") from error
         if not isinstance(raw, dict):
             raise DataError(f"{path}: expected a mapping of option: value")
-    raw.update({k: v for k, v in overrides.items() if v is not None})
+    given = {k: v for k, v in overrides.items() if v is not None}
+    raw.update(given)
     try:
         return BenchConfig.model_validate(raw)
     except ValidationError as error:
-        raise DataError(f"{path or 'options'}: invalid configuration: {describe_validation_error(error)}") from error
+        raise DataError("; ".join(_problem(e, path, given) for e in error.errors())) from error
+
+
+def _problem(error: dict[str, Any], path: Path | None, given: dict[str, Any]) -> str:
+    """One validation error, named by the flag or by the file and field it came from."""
+    field = str(error["loc"][0]) if error["loc"] else ""
+    where = ".".join(str(p) for p in error["loc"])
+    if field in given or path is None:
+        name = FLAGS.get(field, "--" + field.replace("_", "-")) + where[len(field):]
+    else:
+        name = f"{path}: {where or '(top level)'}"
+    if error["type"] == "value_error":
+        return f"{name}: {error['msg'].removeprefix('Value error, ')}"
+    if error["type"] == "extra_forbidden":
+        return f"{name}: unknown option (expected some of {', '.join(BenchConfig.model_fields)})"
+    if error["type"] == "greater_than_equal":
+        problem = f"must be ≥ {error['ctx']['ge']}"
+    else:
+        problem = error["msg"].replace("Input should be", "must be")
+    shown = error.get("input")
+    return f"{name} {problem}" + (f" (got {shown!r})" if isinstance(shown, (int, float, str)) else "")

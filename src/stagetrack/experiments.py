@@ -1,8 +1,10 @@
 """The noise and recognizer benchmarks: every tracker on every test trial, scored per trial.
 
 One run: load trials (a dataset folder or the synthetic default), split each task, fit step
-durations and trackers on the training trials only, feed each test trial's observations to each
-tracker (in parallel over trials), and score the estimates against the step ground truth.
+durations and trackers on the training trials only (in parallel processes, one job per network
+training), feed each test trial's observations to each tracker (in parallel over trials and
+conditions), and score the estimates against the step ground truth. Both phases show their
+progress (:mod:`stagetrack.progress`).
 
 Each input condition is an input source (:mod:`stagetrack.observations`): a noise level with a
 noise seed, or a recognizer's outputs. A tracker whose fit depends on the source
@@ -14,13 +16,15 @@ from __future__ import annotations
 
 import math
 import sys
+from collections import Counter
 from collections.abc import Hashable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 from joblib import Parallel, delayed
-from rich.progress import Progress
+from rich.console import Console
 
 from stagetrack.config import BenchConfig
 from stagetrack.datasets import DataFolder, open_data
@@ -29,6 +33,8 @@ from stagetrack.durations import FittedTask, fit_durations
 from stagetrack.errors import DataError
 from stagetrack.metrics import confusion, trial_metrics
 from stagetrack.observations import InputSource, SimulatedNoise
+from stagetrack.progress import Progress, Relay
+from stagetrack.reports.tables import condition_title, task_title
 from stagetrack.splits import Split, split_tasks
 from stagetrack.trackers import Tracker, make_tracker, tracker_class
 from stagetrack.trial import Trial
@@ -56,6 +62,36 @@ class BenchResult:
 
 #: Fitted trackers of one task: method -> input key -> tracker.
 FittedTrackers = dict[str, dict[Hashable, Tracker]]
+#: The splits of a run: split seed -> task name -> split.
+SplitsBySeed = dict[int, dict[str, Split]]
+
+
+@dataclass(frozen=True)
+class _Fit:
+    """One tracker to fit: a method for a task of one split, under one input source."""
+
+    method: str
+    task: str
+    key: Hashable
+    source: InputSource | None
+
+
+@dataclass
+class _FitGroup:
+    """Fits that run one after another in one worker process, because they share a training.
+
+    A generic network (the action LSTM) is the same for every task of a split: its fits for all
+    tasks form one group, so that the worker trains it once and reuses it (the tracker memoises it).
+    """
+
+    split_seed: int
+    method: str
+    label: str
+    fits: list[_Fit]
+    durations: dict[str, FittedTask]
+    train: list[Trial]
+    validation: dict[str, list[Trial]]
+    trains_network: bool
 
 
 @dataclass(frozen=True)
@@ -76,15 +112,20 @@ def load_trials(config: BenchConfig, folder: DataFolder | None = None) -> tuple[
 
 
 def run_benchmark(config: BenchConfig, progress: bool = True) -> BenchResult:
-    """Run the benchmark that ``config`` describes."""
+    """Run the benchmark that ``config`` describes; ``progress`` shows bars or status lines on stderr."""
     folder = open_data(config.data) if config.data is not None else None
     trials, where = load_trials(config, folder)
     notes = [f"trials: {len(trials)} from {where}"]
     conditions = input_conditions(config, folder, trials, notes)
-    jobs = list(_jobs(config, trials, conditions, notes))
-    outputs = _run_parallel(jobs, config.n_jobs, progress)
-    result = _collect(outputs, config.methods, "synthetic" if config.data is None else None, notes)
-    result.fitted = {(j.split_seed, j.trial.task.name): _any_tracker(j.trackers).fitted for j in jobs}
+    splits = {seed: split_tasks(trials, config.split, seed) for seed in range(config.split_seeds)}
+    notes += [f"{name}: {len(s.train)} train, {len(s.validation)} val, {len(s.test)} test" for name, s in splits[0].items()]
+    with Progress(Console(stderr=True), enabled=progress) as shown:
+        trackers = fit_trackers(config, splits, conditions, shown, notes)
+        outputs = _run_parallel(list(_jobs(splits, trackers, conditions)), config.n_jobs, shown)
+    result = _collect(outputs, config.methods, notes)
+    result.fitted = {
+        (seed, name): _any_tracker(by_method).fitted for seed, by_task in trackers.items() for name, by_method in by_task.items()
+    }
     return result
 
 
@@ -109,43 +150,132 @@ def input_conditions(
 
 
 def fit_trackers(
-    config: BenchConfig, splits: dict[str, Split], split_seed: int, conditions: Sequence[InputSource] = ()
-) -> dict[str, FittedTrackers]:
-    """Trackers of every configured method for every task, fitted on the training trials only.
+    config: BenchConfig,
+    splits: SplitsBySeed,
+    conditions: Sequence[InputSource] = (),
+    progress: Progress | None = None,
+    notes: list[str] | None = None,
+) -> dict[int, dict[str, FittedTrackers]]:
+    """Trackers of every configured method for every task and split seed, fitted on the training trials only.
 
-    Each tracker is given the training trials of every task (a generic method learns from all) and
-    its task's validation trials; a tracker whose fit depends on the input source is fitted once
-    per distinct :meth:`~stagetrack.trackers.base.Tracker.input_key` of ``conditions``. With
-    ``config.models_dir``, networks are loaded from there, or trained and saved there.
+    Each tracker is given the training trials of every task of its split (a generic method learns
+    from all) and its task's validation trials; a tracker whose fit depends on the input source is
+    fitted once per distinct :meth:`~stagetrack.trackers.base.Tracker.input_key` of ``conditions``.
+    With ``config.models_dir``, networks are loaded from there, or trained and saved there. The
+    fits run in ``config.n_jobs`` processes, one job per :class:`_FitGroup`; ``progress`` shows
+    every training's epochs; ``notes`` gets a line on the networks trained and loaded.
     """
-    train = [t for split in splits.values() for t in split.train]
-    trackers: dict[str, FittedTrackers] = {}
-    for name, split in splits.items():
-        fitted = fit_durations(split.train[0].task, split.train)
-        trackers[name] = {}
+    progress = progress or Progress(Console(stderr=True), enabled=False)
+    groups = sorted(_fit_groups(config, splits, conditions), key=_expected_cost, reverse=True)
+    trackers: dict[int, dict[str, FittedTrackers]] = {
+        seed: {name: {} for name in by_task} for seed, by_task in splits.items()
+    }
+    trained = []
+    overall = progress.add("fitting trackers", total=len(groups))
+    with progress.relays() as hub:
+        calls = (
+            delayed(_fit_group)(i, config, group, hub.relay(i, f"training {group.label}"))
+            for i, group in enumerate(groups)
+        )
+        for i, fitted, did_train in Parallel(n_jobs=config.n_jobs, return_as="generator_unordered")(calls):
+            for fit, tracker in zip(groups[i].fits, fitted):
+                trackers[groups[i].split_seed][fit.task].setdefault(fit.method, {})[fit.key] = tracker
+            trained += [groups[i].label] if did_train else []
+            progress.update(overall, advance=1)
+    if notes is not None:
+        networks = sum(g.trains_network for g in groups)
+        if networks:
+            where = f"; saved in {config.models_dir}" if config.models_dir is not None else ""
+            notes.append(f"networks: {len(trained)} trained, {networks - len(trained)} loaded or shared{where}")
+    # Methods in the configured order, whatever order the groups finished in.
+    return {
+        seed: {name: {m: by_method[m] for m in config.methods} for name, by_method in by_task.items()}
+        for seed, by_task in trackers.items()
+    }
+
+
+def _fit_groups(config: BenchConfig, splits: SplitsBySeed, conditions: Sequence[InputSource]) -> Iterator[_FitGroup]:
+    """Every fit of the run, grouped by split, method and shared training."""
+    for seed, by_task in splits.items():
+        train = [t for split in by_task.values() for t in split.train]
+        durations = {name: fit_durations(split.train[0].task, split.train) for name, split in by_task.items()}
+        validation = {name: split.validation for name, split in by_task.items()}
         for method in config.methods:
             cls = tracker_class(method)
             sources = {cls.input_key(source): source for source in conditions} or {None: None}
-            trackers[name][method] = {
-                key: _fit_one(config, method, fitted, train, split, split_seed, source)
-                for key, source in sources.items()
-            }
-    return trackers
+            grouped: dict[Hashable, list[_Fit]] = {}
+            for name in by_task:
+                tracker = make_tracker(method, durations[name], **config.method_params.get(method, {}))
+                for key, source in sources.items():
+                    grouped.setdefault((key, _shared_training(tracker, train)), []).append(_Fit(method, name, key, source))
+            for fits in grouped.values():
+                tasks = list(dict.fromkeys(f.task for f in fits))
+                what = task_title(tasks[0]) if len(tasks) == 1 else f"{len(tasks)} tasks"
+                label = f"{method} · {what} · split {seed}"
+                yield _FitGroup(seed, method, label, fits, durations, train, validation, hasattr(cls, "save"))
+
+
+def _shared_training(tracker: Tracker, train: list[Trial]) -> Hashable:
+    """What a network's training depends on besides its task (its training trials), else the task."""
+    if hasattr(tracker, "training_trials"):
+        return frozenset(t.name for t in tracker.training_trials(train))
+    return tracker.task.name
+
+
+def _expected_cost(group: _FitGroup) -> tuple[bool, int]:
+    """Networks first, then the most frames of the group's tasks: the longest jobs should start first."""
+    tasks = {fit.task for fit in group.fits}
+    return group.trains_network, sum(t.n_frames for t in group.train if t.task.name in tasks)
+
+
+def _fit_group(index: int, config: BenchConfig, group: _FitGroup, relay: Relay) -> tuple[int, list[Tracker], bool]:
+    """Fit a group's trackers one after another (in a worker process); also says whether a network was trained."""
+    _one_torch_thread()
+    steps: list[int] = []
+    with _reporting_training(group.trains_network, relay, steps):
+        fitted = [
+            _fit_one(config, fit.method, group.durations[fit.task], group.train, group.validation[fit.task],
+                     group.split_seed, fit.source)
+            for fit in group.fits
+        ]
+    return index, fitted, bool(steps)
+
+
+@contextmanager
+def _reporting_training(neural: bool, relay: Relay, steps: list[int]) -> Iterator[None]:
+    """Relay every optimiser step of the networks trained inside as "epoch e/E"; record the steps."""
+    if not neural:
+        yield
+        return
+    from stagetrack.nn.training import reporting_steps
+
+    def report(step: int, total: int, epochs: int) -> None:
+        steps.append(step)
+        relay(step, total, f"epoch {min(epochs, (step - 1) * epochs // total + 1)}/{epochs}")
+
+    with reporting_steps(report):
+        yield
+
+
+def _one_torch_thread() -> None:
+    if "torch" in sys.modules:
+        # One thread per worker: the parallelism is over jobs, not inside a network.
+        sys.modules["torch"].set_num_threads(1)
 
 
 def _fit_one(
-    config: BenchConfig, method: str, fitted: FittedTask, train: list[Trial], split: Split, split_seed: int,
-    source: InputSource | None,
+    config: BenchConfig, method: str, fitted: FittedTask, train: list[Trial], validation: list[Trial],
+    split_seed: int, source: InputSource | None,
 ) -> Tracker:
     tracker = make_tracker(method, fitted, **config.method_params.get(method, {}))
     if config.models_dir is not None and hasattr(tracker, "save"):
         from stagetrack.nn.store import load_or_fit
 
         return load_or_fit(
-            tracker, train, config.models_dir, validation=split.validation, source=source,
+            tracker, train, config.models_dir, validation=validation, source=source,
             data_dir=config.data, split_seed=split_seed, split=config.split,
         )
-    return tracker.fit(train, validation=split.validation, source=source)
+    return tracker.fit(train, validation=validation, source=source)
 
 
 def _any_tracker(trackers: FittedTrackers) -> Tracker:
@@ -153,29 +283,42 @@ def _any_tracker(trackers: FittedTrackers) -> Tracker:
 
 
 def _jobs(
-    config: BenchConfig, trials: list[Trial], conditions: tuple[InputSource, ...], notes: list[str]
+    splits: SplitsBySeed, trackers: dict[int, dict[str, FittedTrackers]], conditions: tuple[InputSource, ...]
 ) -> Iterator[_Job]:
-    for split_seed in range(config.split_seeds):
-        splits = split_tasks(trials, config.split, split_seed)
-        trackers = fit_trackers(config, splits, split_seed, conditions)
-        for name, split in splits.items():
-            if split_seed == 0:
-                notes.append(f"{name}: {len(split.train)} train, {len(split.validation)} val, {len(split.test)} test")
-            scored = [t for t in split.test if all(c.covers(t) for c in conditions)]
-            for i, trial in enumerate(sorted(scored, key=lambda t: t.name)):
-                keep_example = split_seed == 0 and i == 0
-                yield _Job(split_seed, trial, trackers[name], conditions, keep_example)
+    """One job per test trial and condition, condition after condition (so that their bars fill in turn)."""
+    for condition in conditions:
+        for split_seed, by_task in splits.items():
+            for name, split in by_task.items():
+                scored = sorted((t for t in split.test if all(c.covers(t) for c in conditions)), key=lambda t: t.name)
+                # A job carries only the trackers of its condition's input key.
+                fitted = {
+                    method: {key: by_key[key]}
+                    for method, by_key in trackers[split_seed][name].items()
+                    for key in [tracker_class(method).input_key(condition)]
+                }
+                for i, trial in enumerate(scored):
+                    yield _Job(split_seed, trial, fitted, (condition,), split_seed == 0 and i == 0)
 
 
-def _run_parallel(jobs: list[_Job], n_jobs: int, progress: bool) -> list[tuple]:
-    tasks = (delayed(_score_trial)(job) for job in jobs)
+def _run_parallel(jobs: list[_Job], n_jobs: int, progress: Progress) -> list[tuple]:
+    tasks = (delayed(_score_job)(job) for job in jobs)
+    per_condition = Counter(_condition_title(job.conditions[0]) for job in jobs)
+    bars = {title: progress.add(f"scoring {title}", total=n) for title, n in per_condition.items()}
     outputs = []
-    with Progress(disable=not progress, transient=True) as bar:
-        done = bar.add_task("scoring test trials", total=len(jobs))
-        for output in Parallel(n_jobs=n_jobs, return_as="generator_unordered")(tasks):
-            outputs.append(output)
-            bar.advance(done)
+    for title, output in Parallel(n_jobs=n_jobs, return_as="generator_unordered")(tasks):
+        outputs.append(output)
+        progress.update(bars[title], advance=1)
     return outputs
+
+
+def _score_job(job: _Job) -> tuple[str, tuple[list[dict], dict, dict]]:
+    """A job's condition and its scores: the condition names the progress bar to move."""
+    return _condition_title(job.conditions[0]), _score_trial(job)
+
+
+def _condition_title(condition: InputSource) -> str:
+    """"noise 0.3" (every seed of a level shares one bar) or "recognizer stgcn"."""
+    return condition_title(condition.label, isinstance(condition, SimulatedNoise))
 
 
 def _score_trial(job: _Job) -> tuple[list[dict], dict, dict]:
@@ -226,7 +369,7 @@ def _row(job: _Job, trial: Trial, condition: InputSource, method: str, tracker: 
     }
 
 
-def _collect(outputs: list[tuple], methods: list[str], dataset_override: str | None, notes: list[str]) -> BenchResult:
+def _collect(outputs: list[tuple], methods: list[str], notes: list[str]) -> BenchResult:
     rows, confusions, examples = [], {}, {}
     for trial_rows, trial_confusions, trial_examples in outputs:
         rows.extend(trial_rows)
@@ -238,7 +381,5 @@ def _collect(outputs: list[tuple], methods: list[str], dataset_override: str | N
     per_trial["method"] = pd.Categorical(per_trial["method"], categories=methods)
     per_trial = per_trial.sort_values(["task", "noise", "condition", "method", "split_seed", "trial"])
     per_trial["method"] = per_trial["method"].astype(str)
-    if dataset_override is not None:
-        per_trial["dataset"] = dataset_override + "-" + per_trial["dataset"]
     return BenchResult(per_trial.reset_index(drop=True), confusions, examples, notes)
 

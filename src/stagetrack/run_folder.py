@@ -2,7 +2,7 @@
 
 Layout::
 
-    config.json        resolved configuration, command line, package versions, notes
+    config.json        resolved configuration, command line, package versions, notes, wall time
     per_trial.csv      one row per test trial, condition, method, split seed and noise seed
     results.csv        one row per task, condition and method (stagetrack.reports.summarise)
     table.md/.csv      accuracy and F1 in the paper's layout
@@ -17,7 +17,9 @@ Layout::
 from __future__ import annotations
 
 import json
+import os
 import platform
+import time
 from importlib import metadata
 from pathlib import Path
 
@@ -34,7 +36,7 @@ from stagetrack.reports import (
     segment_table,
     summarise,
 )
-from stagetrack.reports.tables import method_label
+from stagetrack.reports.tables import condition_title, method_label
 
 VERSIONED_PACKAGES = ("stagetrack", "numpy", "scipy", "scikit-learn", "hmmlearn", "pandas", "torch")
 
@@ -50,8 +52,20 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
-def write_run(result: BenchResult, config: BenchConfig, command: str) -> Path:
-    """Write every output of a run into ``config.out`` and return that folder."""
+SYNTHETIC_BANNER = (
+    "> **Synthetic trials.** Every trial of this run was generated from profiles calibrated on the "
+    "real data (`stagetrack.datasets.synthetic`): a demo of the pipeline, not a result. Give "
+    "`--data DIR` for the real datasets."
+)
+
+
+def write_run(result: BenchResult, config: BenchConfig, command: str, started: float | None = None) -> Path:
+    """Write every output of a run into ``config.out`` and return that folder.
+
+    ``started`` (a :func:`time.monotonic` reading) is when the command began; ``config.json`` then
+    records the wall time up to the written folder, the cores and the machine's load at the start.
+    """
+    load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     out = config.out
     (out / "confusion").mkdir(parents=True, exist_ok=True)
     (out / "examples").mkdir(exist_ok=True)
@@ -59,9 +73,6 @@ def write_run(result: BenchResult, config: BenchConfig, command: str) -> Path:
     for (split_seed, task), fitted in result.fitted.items():
         fitted.save(out / "fitted" / f"{task}__split{split_seed}.json")
     summary = summarise(result.per_trial)
-    meta = {"command": command, "config": config.model_dump(mode="json"), "versions": package_versions(),
-            "notes": result.notes}
-    (out / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
     result.per_trial.to_csv(out / "per_trial.csv", index=False)
     summary.to_csv(out / "results.csv", index=False)
     paper_table_frame(summary).to_csv(out / "table.csv", index=False)
@@ -70,32 +81,41 @@ def write_run(result: BenchResult, config: BenchConfig, command: str) -> Path:
     (out / "segments.md").write_text(segments + "\n")
     figures = _plots(result, summary, config, out)
     (out / "report.md").write_text(_report(config, command, result.notes, table, segments, figures))
+    meta = {"command": command, "config": config.model_dump(mode="json"), "versions": package_versions(),
+            "notes": result.notes, "timing": _timing(started, config, load_at_start)}
+    (out / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
     return out
+
+
+def _timing(started: float | None, config: BenchConfig, load: float | None) -> dict:
+    elapsed = None if started is None else round(time.monotonic() - started, 1)
+    return {"elapsed_s": elapsed, "workers": config.n_jobs, "cpu_count": os.cpu_count(), "load_average_1min": load}
 
 
 def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> list[str]:
     """Draw every figure of the run, in parallel (matplotlib takes ~0.4 s a figure)."""
-    jobs: list[tuple[str, object, tuple]] = []
+    jobs: list[tuple[str, object, tuple, dict]] = []
     if config.kind == "noise":
-        jobs.append(("f1_vs_noise.png", plot_f1_vs_noise, (summary,)))
+        jobs.append(("f1_vs_noise.png", plot_f1_vs_noise, (summary,), {"noise_seeds": config.seeds}))
     tasks = {e.trial.task.name: e.trial.task for e in result.examples.values()}
     online = dict(zip(summary["method"], summary["online"]))
     by_panel: dict[tuple[str, str], dict] = {}
     for (task, condition, method), matrix in result.confusions.items():
         by_panel.setdefault((task, condition), {})[method_label(method, online[method])] = matrix
+    noise = config.kind == "noise"
     for (task, condition), matrices in sorted(by_panel.items()):
-        title = f"{tasks[task].title or task}, input {condition}"
-        jobs.append((f"confusion/{task}__{condition}.png", plot_confusions, (matrices, tasks[task], title)))
+        title = f"{tasks[task].title or task}, {condition_title(condition, noise)}: confusion pooled over the test trials"
+        jobs.append((f"confusion/{task}__{condition}.png", plot_confusions, (matrices, tasks[task], title), {}))
     shown = _example_conditions({condition for _, condition in result.examples})
     for (task, condition), e in sorted(result.examples.items()):
         if condition not in shown:
             continue
-        title = f"{e.trial.name}, input {condition}"
+        title = f"{e.trial.task.title or task}: test trial {e.trial.name}, {condition_title(condition, noise)}"
         predictions = {method_label(m, online[m]): steps for m, steps in e.predictions.items()}
         args = (e.trial.task, e.trial.steps, predictions, e.observations, e.trial.fps, title)
-        jobs.append((f"examples/{task}__{condition}.png", plot_example_trial, args))
-    Parallel(n_jobs=config.n_jobs)(delayed(plot)(*args, out / name) for name, plot, args in jobs)
-    return [name for name, _, _ in jobs]
+        jobs.append((f"examples/{task}__{condition}.png", plot_example_trial, args, {}))
+    Parallel(n_jobs=config.n_jobs)(delayed(plot)(*args, out / name, **kw) for name, plot, args, kw in jobs)
+    return [name for name, _, _, _ in jobs]
 
 
 def _example_conditions(conditions: set[str]) -> set[str]:
@@ -109,8 +129,9 @@ def _example_conditions(conditions: set[str]) -> set[str]:
 def _report(config: BenchConfig, command: str, notes: list[str], table: str, segments: str, figures: list[str]) -> str:
     what = "simulated noisy input" if config.kind == "noise" else f"recognizer outputs ({config.predictions})"
     lines = [
-        f"# stagetrack benchmark: {what}",
+        f"# stagetrack benchmark: {what}" + (" on synthetic trials" if config.data is None else ""),
         "",
+        *([SYNTHETIC_BANNER, ""] if config.data is None else []),
         f"Command: `{command}`",
         "",
         *[f"- {note}" for note in notes],

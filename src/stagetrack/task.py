@@ -77,14 +77,31 @@ class Task(BaseModel):
     @cached_property
     def step_actions(self) -> np.ndarray:
         """Action index of every step."""
-        index = {action_id: i for i, action_id in enumerate(self.action_ids)}
-        return np.array([index[a] for a in self.steps], dtype=np.int64)
+        return np.array([self.id_to_index[a] for a in self.steps], dtype=np.int64)
 
-    def action_index(self, dataset_ids: np.ndarray) -> np.ndarray:
-        """Map dataset class ids to action indices; ids outside the task become null (0)."""
-        lookup = np.zeros(max(max(self.action_ids), int(np.max(dataset_ids, initial=0))) + 1, np.int64)
+    @cached_property
+    def id_to_index(self) -> dict[int, int]:
+        """Dataset class id -> action index, for the task's actions."""
+        return {action_id: i for i, action_id in enumerate(self.action_ids)}
+
+    def action_index(self, dataset_ids: int | np.ndarray) -> int | np.ndarray:
+        """Map dataset class ids to the action indices that trackers take; ids outside the task become null (0).
+
+        A recognizer labels frames with its dataset's class ids (IKEA ASM ``classes.txt``, HA4M
+        label ids); :meth:`~stagetrack.trackers.base.Tracker.update` takes an index of the task's
+        vocabulary. One id (an ``int``, as a recognizer emits per frame) gives an ``int``; an array
+        of ids gives an array. A negative id is a :class:`DataError`.
+        """
+        if isinstance(dataset_ids, (int, np.integer)):
+            if dataset_ids < 0:
+                raise DataError(f"task {self.name!r}: class id {dataset_ids} is negative; class ids are 0 or more")
+            return self.id_to_index.get(int(dataset_ids), NULL)
+        ids = np.asarray(dataset_ids, dtype=np.int64)
+        if ids.size and ids.min() < 0:
+            raise DataError(f"task {self.name!r}: class id {ids.min()} is negative; class ids are 0 or more")
+        lookup = np.zeros(max(max(self.action_ids), int(np.max(ids, initial=0))) + 1, np.int64)
         lookup[list(self.action_ids)] = np.arange(self.n_actions)
-        return lookup[np.asarray(dataset_ids, dtype=np.int64)]
+        return lookup[ids]
 
     def step_name(self, step: int) -> str:
         """Readable name of a step: its index and action."""

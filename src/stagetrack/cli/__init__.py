@@ -5,10 +5,11 @@ from __future__ import annotations
 import typer
 
 from stagetrack.cli.bench import bench_app, reproduce
+from stagetrack.cli.common import OneLineErrors
 from stagetrack.cli.data import data_app, tasks_app
 from stagetrack.cli.train import train
 
-app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False, help=__doc__)
+app = typer.Typer(cls=OneLineErrors, no_args_is_help=True, pretty_exceptions_enable=False, help=__doc__)
 app.add_typer(bench_app, name="bench")
 app.add_typer(data_app, name="data")
 app.add_typer(tasks_app, name="tasks")

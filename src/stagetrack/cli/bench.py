@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -18,6 +19,7 @@ from stagetrack.cli.common import (
     SplitSeedsOption,
     TasksOption,
     command_line,
+    config_default,
     console,
     csv_list,
     reports_data_errors,
@@ -31,9 +33,15 @@ def _bench(kind: str, config_file: Optional[Path], **options) -> Path:
     from stagetrack.experiments import run_benchmark
     from stagetrack.run_folder import write_run
 
+    started = time.monotonic()
     config = load_config(config_file, kind=kind, **options)
+    if config.data is None:
+        console.print(
+            f"[bold]Synthetic trials[/bold] ({config.synthetic_trials} per task, drawn from profiles calibrated on "
+            "the real data): a demo, not a result. Give --data DIR for the real datasets.", highlight=False,
+        )
     result = run_benchmark(config)
-    folder = write_run(result, config, command_line())
+    folder = write_run(result, config, command_line(), started)
     for note in result.notes:
         console.print(f"  {note}", highlight=False)
     console.print(f"[green]wrote[/green] {folder}", highlight=False)
@@ -49,8 +57,12 @@ def bench_noise(
     split_seeds: SplitSeedsOption = None,
     methods: MethodsOption = None,
     tasks: TasksOption = None,
-    noise: Annotated[Optional[str], typer.Option("--noise", help="comma-separated noise levels")] = None,
-    seeds: Annotated[Optional[int], typer.Option("--seeds", help="noise seeds per level")] = None,
+    noise: Annotated[
+        Optional[str], typer.Option("--noise", help="comma-separated noise levels in [0, 1]", show_default=config_default("noise"))
+    ] = None,
+    seeds: Annotated[
+        Optional[int], typer.Option("--seeds", help="noise seeds per level", show_default=config_default("seeds"))
+    ] = None,
     out: OutOption = None,
     config: ConfigOption = None,
     models: ModelsOption = None,
@@ -59,7 +71,7 @@ def bench_noise(
     """Every tracker on the test trials, fed the ideal input with simulated recognition noise."""
     _bench(
         "noise", config, data=data, split=split, split_seeds=split_seeds, methods=csv_list(methods),
-        tasks=csv_list(tasks), noise=csv_list(noise, float), seeds=seeds, out=out,
+        tasks=csv_list(tasks), noise=csv_list(noise, float, "--noise"), seeds=seeds, out=out,
         models_dir=models, n_jobs=jobs,
     )
 
@@ -69,10 +81,15 @@ def bench_noise(
 def bench_har(
     data: DataOption = None,
     predictions: Annotated[
-        Optional[str], typer.Option("--predictions", help="recognizer outputs (default stgcn; hcn, i3d_rgb_dev3, ...)")
+        Optional[str],
+        typer.Option(
+            "--predictions", help="recognizer outputs in the data's predictions/ (hcn, i3d_rgb_dev3, ...) or a path",
+            show_default=config_default("predictions"),
+        ),
     ] = None,
     soft: Annotated[
-        Optional[bool], typer.Option("--soft/--top1", help="feed probability vectors (.probs.npz) or top-1 (default)")
+        Optional[bool],
+        typer.Option("--soft/--top1", help="feed probability vectors (.probs.npz) or top-1", show_default="--top1"),
     ] = None,
     split: SplitOption = None,
     split_seeds: SplitSeedsOption = None,
@@ -95,17 +112,24 @@ def bench_har(
 def reproduce(
     data: DataOption = None,
     out: Annotated[Path, typer.Option("--out", help="folder for both runs")] = Path("runs/reproduce"),
-    split_seeds: SplitSeedsOption = 1,
+    split_seeds: SplitSeedsOption = None,
     methods: MethodsOption = None,
+    models: ModelsOption = None,
     jobs: JobsOption = None,
 ) -> None:
-    """The paper's experiments: the noise benchmark, and the HAR benchmark where outputs exist."""
+    """The paper's experiments: the noise benchmark, and the HAR benchmark where recognizer outputs exist."""
     from stagetrack.datasets import open_data
 
     # One models folder for both runs: the networks trained for the noise run serve the HAR run.
-    common = dict(data=data, split_seeds=split_seeds, methods=csv_list(methods), n_jobs=jobs, models_dir=out / "models")
-    _bench("noise", None, out=out / "noise", **common)
-    if data is not None and "stgcn" in open_data(data).recognizer_names():
+    common = dict(data=data, split_seeds=split_seeds, methods=csv_list(methods), n_jobs=jobs, models_dir=models)
+    _bench("noise", None, out=out / ("noise" if data is not None else "synthetic-noise"), **common)
+    if data is None:
+        console.print(
+            "HAR benchmark: not run, synthetic trials have no recognizer outputs; "
+            "`stagetrack reproduce --data DIR` runs it on IKEA ASM with DIR/ikea_asm/predictions/stgcn.json.",
+            highlight=False,
+        )
+    elif "stgcn" in open_data(data).recognizer_names():
         _bench("har", None, out=out / "har-stgcn", predictions="stgcn", **common)
     else:
-        console.print("no recognizer outputs in the data: HAR benchmark skipped (give --data with IKEA ASM)")
+        console.print(f"HAR benchmark: not run, {data} holds no stgcn outputs (predictions/stgcn.json).", highlight=False)

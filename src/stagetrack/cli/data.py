@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from stagetrack.cli.common import console, reports_data_errors
+from stagetrack.cli.common import RequiredDataOption, console, reports_data_errors
 
 data_app = typer.Typer(no_args_is_help=True, help="Look at a dataset folder.")
 tasks_app = typer.Typer(no_args_is_help=True, help="Built-in and user-defined tasks.")
@@ -15,7 +15,7 @@ tasks_app = typer.Typer(no_args_is_help=True, help="Built-in and user-defined ta
 
 @data_app.command("inspect")
 @reports_data_errors
-def data_inspect(data: Annotated[Path, typer.Option("--data", help="dataset folder")]) -> None:
+def data_inspect(data: RequiredDataOption) -> None:
     """Per task: how many trials follow the script exactly, and how the others deviate."""
     from stagetrack.datasets import open_data
     from stagetrack.datasets.deviations import deviation_report, format_deviations
@@ -27,8 +27,8 @@ def data_inspect(data: Annotated[Path, typer.Option("--data", help="dataset fold
 @data_app.command("calibrate")
 @reports_data_errors
 def data_calibrate(
-    data: Annotated[Path, typer.Option("--data", help="dataset folder")],
-    out: Annotated[Optional[Path], typer.Option("--out", help="JSON file to write; default: print")] = None,
+    data: RequiredDataOption,
+    out: Annotated[Optional[Path], typer.Option("--out", help="JSON file to write", show_default="print it")] = None,
 ) -> None:
     """Measure synthetic-trial profiles (durations, deviation rates) on real trials."""
     import json

@@ -2,32 +2,47 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from stagetrack.cli.common import ConfigOption, DataOption, SplitOption, TasksOption, console, csv_list, reports_data_errors
+from stagetrack.cli.common import (
+    ConfigOption,
+    DataOption,
+    JobsOption,
+    ModelsOption,
+    SplitOption,
+    TasksOption,
+    console,
+    csv_list,
+    reports_data_errors,
+)
 
 
 @reports_data_errors
 def train(
-    method: Annotated[str, typer.Option("--method", help="task-lstm or action-lstm")],
+    method: Annotated[str, typer.Option("--method", help="a network tracker: task-lstm, action-lstm, ...")],
     data: DataOption = None,
     split: SplitOption = None,
     seed: Annotated[int, typer.Option("--seed", help="split seed")] = 0,
     tasks: TasksOption = None,
     config: ConfigOption = None,
-    out: Annotated[Path, typer.Option("--out", help="folder of saved models")] = Path("models"),
+    models: ModelsOption = None,
+    jobs: JobsOption = None,
 ) -> None:
-    """Fit a network tracker on the training trials and save checkpoint + JSON sidecar."""
+    """Fit a network tracker on the training trials and save checkpoint + JSON sidecar (where the benchmarks look)."""
     from stagetrack.config import load_config
     from stagetrack.experiments import fit_trackers, load_trials
+    from stagetrack.progress import Progress
     from stagetrack.splits import split_tasks
 
-    settings = load_config(config, data=data, split=split, methods=[method], tasks=csv_list(tasks), models_dir=out)
+    settings = load_config(
+        config, data=data, split=split, methods=[method], tasks=csv_list(tasks), models_dir=models, n_jobs=jobs
+    )
     trials, source = load_trials(settings)
-    fit_trackers(settings, split_tasks(trials, settings.split, seed), seed)
-    for path in sorted(out.rglob("*.pt")):
-        console.print(f"[green]saved[/green] {path}", highlight=False)
-    console.print(f"{method} trained on {source} (split {settings.split}, seed {seed})", highlight=False)
+    notes: list[str] = []
+    with Progress(console) as progress:
+        fit_trackers(settings, {seed: split_tasks(trials, settings.split, seed)}, progress=progress, notes=notes)
+    for note in notes:
+        console.print(f"  {note}", highlight=False)
+    console.print(f"{method} fitted on {source} (split {settings.split}, seed {seed})", highlight=False)

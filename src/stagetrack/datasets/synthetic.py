@@ -8,6 +8,10 @@ trials (:func:`stagetrack.steps.label_steps`), so synthetic and real labels mean
 
 The built-in profiles (``builtin/synthetic_profiles.json``) were calibrated on the real trials of
 both datasets with ``stagetrack data calibrate`` (:func:`calibrate`).
+
+Synthetic trials never pass for real ones: their task is the built-in task renamed
+(:func:`synthetic_task`: ``synthetic_lack_side_table``, "Lack Side Table (synthetic)", dataset
+``synthetic-ikea_asm``), so every table, figure title and file name made from them says so.
 """
 
 from __future__ import annotations
@@ -20,9 +24,13 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from stagetrack.durations import fit_durations
+from stagetrack.errors import DataError
 from stagetrack.steps import align
 from stagetrack.task import NULL, Task, load_task
 from stagetrack.trial import Trial, make_trial
+
+#: What the name of a synthetic trial's task starts with.
+SYNTHETIC_PREFIX = "synthetic_"
 
 
 class DeviationRates(BaseModel):
@@ -55,20 +63,42 @@ def builtin_profiles() -> dict[str, SyntheticProfile]:
     return {name: SyntheticProfile.model_validate(p) for name, p in json.loads(text).items()}
 
 
+def synthetic_task(task: Task) -> Task:
+    """The task of synthetic trials drawn for ``task``, named, titled and attributed as synthetic."""
+    return task.model_copy(
+        update={
+            "name": SYNTHETIC_PREFIX + task.name,
+            "title": synthetic_title(task.title or task.name),
+            "dataset": f"synthetic-{task.dataset}",
+        }
+    )
+
+
+def synthetic_title(title: str) -> str:
+    """A title marked as that of synthetic trials: "Lack Side Table (synthetic)"."""
+    return f"{title} (synthetic)"
+
+
 def synthetic_trials(profile: SyntheticProfile, n_trials: int, seed: int = 0) -> list[Trial]:
-    """``n_trials`` trials of the profile's task, reproducible from ``seed``."""
-    task = load_task(profile.task)
+    """``n_trials`` trials of the profile's task (renamed by :func:`synthetic_task`), reproducible from ``seed``."""
+    task = synthetic_task(load_task(profile.task))
     rng = np.random.default_rng([seed, n_trials])
     return [
-        make_trial(task, f"synthetic/{task.name}/{i:03d}", _draw_actions(task, profile, rng), task.fps, subset=None)
+        make_trial(task, f"synthetic/{profile.task}/{i:03d}", _draw_actions(task, profile, rng), task.fps, subset=None)
         for i in range(n_trials)
     ]
 
 
 def synthetic_dataset(n_trials: int = 40, seed: int = 0, tasks: Sequence[str] | None = None) -> list[Trial]:
-    """The built-in default: trials of every built-in task, drawn from the calibrated profiles."""
+    """The built-in default: trials of every built-in task (or of ``tasks``), drawn from the calibrated profiles.
+
+    ``tasks`` are built-in task names, with or without the ``synthetic_`` prefix.
+    """
     profiles = builtin_profiles()
-    names = list(tasks) if tasks else sorted(profiles)
+    names = [name.removeprefix(SYNTHETIC_PREFIX) for name in tasks] if tasks else sorted(profiles)
+    unknown = [name for name in names if name not in profiles]
+    if unknown:
+        raise DataError(f"no synthetic profile for task(s) {', '.join(unknown)}: expected some of {', '.join(profiles)}")
     return [trial for name in names for trial in synthetic_trials(profiles[name], n_trials, seed)]
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from contextvars import ContextVar
+from itertools import count
 
 import torch
 import torch.nn.functional as F
@@ -12,6 +14,10 @@ from stagetrack.nn.networks import RecurrentNet
 from stagetrack.nn.windows import Windows
 
 Loss = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+#: Called after every optimiser step as ``hook(step, total_steps, epochs)``; see :func:`reporting_steps`.
+StepHook = Callable[[int, int, int], None]
+
+_step_hook: ContextVar[StepHook | None] = ContextVar("stagetrack_step_hook", default=None)
 
 
 def masked_cross_entropy(logits: torch.Tensor, targets: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -48,6 +54,7 @@ def train_network(
         net = RecurrentNet(n_inputs, n_outputs, hidden=hidden, layers=layers, fc=fc)
     generator = torch.Generator().manual_seed(seed)
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
+    _report_steps(optimiser, epochs, -(-len(windows) // batch_size))
     history = []
     net.train()
     with one_thread():
@@ -55,6 +62,24 @@ def train_network(
             history.append(_epoch(net, windows, loss, optimiser, batch_size, generator))
     net.eval()
     return net, history
+
+
+@contextmanager
+def reporting_steps(hook: StepHook) -> Iterator[None]:
+    """Call ``hook(step, total_steps, epochs)`` after every optimiser step of the trainings run inside."""
+    token = _step_hook.set(hook)
+    try:
+        yield
+    finally:
+        _step_hook.reset(token)
+
+
+def _report_steps(optimiser: torch.optim.Optimizer, epochs: int, steps_per_epoch: int) -> None:
+    """Attach the hook of :func:`reporting_steps`, if one is set, to the optimiser's steps."""
+    hook = _step_hook.get()
+    if hook is not None:
+        steps = count(1)
+        optimiser.register_step_post_hook(lambda *_: hook(next(steps), epochs * steps_per_epoch, epochs))
 
 
 @contextmanager

@@ -1,4 +1,8 @@
-"""Figures of a run, drawn on Agg canvases without pyplot: nothing is displayed or left open."""
+"""Figures of a run, drawn on Agg canvases without pyplot: nothing is displayed or left open.
+
+Sized for print: a page-wide figure is at most ~8 inches across, and no text is smaller than
+6 points at that size.
+"""
 
 from __future__ import annotations
 
@@ -9,78 +13,123 @@ import numpy as np
 import pandas as pd
 from matplotlib import colormaps
 from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
 from mpl_toolkits.axes_grid1 import ImageGrid
 
 from stagetrack.reports.tables import method_label, task_title
 from stagetrack.task import Task
 
-DPI = 110
-# Confusion matrices label every step up to this many, else every other one (or fewer).
-MAX_TICKS = 15
+DPI = 150
+#: Smallest font (points) of tick labels.
+SMALL = 7
+#: Confusion matrices per row of a grid.
+CONFUSION_COLUMNS = 3
 
 
-def plot_f1_vs_noise(summary: pd.DataFrame, path: str | Path) -> Path:
-    """F1 against the noise level, one subplot per task and one line per method (offline dashed)."""
+def method_colours(methods: list[str]) -> dict[str, tuple]:
+    """A fixed colour per method, in the order given (tab10)."""
+    return dict(zip(methods, cycle(colormaps["tab10"].colors)))
+
+
+def plot_f1_vs_noise(summary: pd.DataFrame, path: str | Path, noise_seeds: int | None = None) -> Path:
+    """F1 against the noise level, one panel per task, one line per method (offline dashed).
+
+    Points are the mean over a split's test trials and ``noise_seeds`` noise seeds, averaged over
+    the splits; error bars are the std over splits. Each panel's title says how many test trials
+    and splits each point rests on.
+    """
     noisy = summary[summary["noise"].notna()]
     if noisy.empty:
         raise ValueError("the summary has no noise-level conditions to plot F1 against")
     tasks = list(dict.fromkeys(noisy["task"]))
-    methods = list(dict.fromkeys(noisy["method"]))
-    colours = dict(zip(methods, cycle(colormaps["tab10"].colors)))
-    n_cols = min(len(tasks), 4)
+    colours = method_colours(list(dict.fromkeys(noisy["method"])))
+    n_cols = min(len(tasks), 2)
     n_rows = -(-len(tasks) // n_cols)
-    figure = Figure(figsize=(4.2 * n_cols, 3.4 * n_rows + 0.6), layout="constrained")
+    figure = Figure(figsize=(3.9 * n_cols, 2.9 * n_rows + 0.9), layout="constrained")
     axes = figure.subplots(n_rows, n_cols, squeeze=False, sharey=True).ravel()
     for ax, task in zip(axes, tasks):
-        for method, rows in noisy[noisy["task"] == task].groupby("method", sort=False):
+        rows_of_task = noisy[noisy["task"] == task]
+        for method, rows in rows_of_task.groupby("method", sort=False):
             rows = rows.sort_values("noise")
             spread = rows["f1_std"].fillna(0.0)
+            online = bool(rows["online"].iloc[0])
             ax.errorbar(
                 rows["noise"], rows["f1"], yerr=spread if (spread > 0).any() else None,
-                color=colours[method], linestyle="-" if rows["online"].iloc[0] else "--",
-                marker="o", markersize=4, capsize=3, label=method_label(method, rows["online"].iloc[0]),
+                color=colours[method], linestyle="-" if online else "--",
+                marker="o", markersize=3.5, capsize=2.5, linewidth=1.2, label=method_label(method, online),
             )
-        ax.set(title=task_title(task), xlabel="noise level", ylim=(0, 102), xticks=np.unique(noisy["noise"]))
+        ax.set_title(f"{task_title(task)}\n{_counts(rows_of_task, noise_seeds)}", fontsize=8.5)
+        ax.set(ylim=(0, 102), xticks=np.unique(noisy["noise"]))
+        ax.set_xlabel("noise level", fontsize=8)
+        ax.tick_params(labelsize=SMALL + 0.5)
         ax.grid(alpha=0.3)
     for ax in axes[len(tasks):]:
         ax.set_visible(False)
     for ax in axes[::n_cols]:
-        ax.set_ylabel("F1 (%)")
+        ax.set_ylabel("F1 (%)", fontsize=8)
     # One entry per method, also for methods missing from the first task.
     legend = {label: handle for ax in axes for handle, label in zip(*ax.get_legend_handles_labels())}
-    columns = min(len(legend), 2 * n_cols)
-    figure.legend(legend.values(), legend.keys(), loc="outside lower center", ncols=columns, frameon=False)
+    figure.legend(
+        legend.values(), legend.keys(), loc="outside lower center", ncols=min(len(legend), 4), frameon=False,
+        fontsize=7.5, title=_error_bars_note(noisy), title_fontsize=7.5,
+    )
     return _save(figure, path)
 
 
+def _counts(rows: pd.DataFrame, noise_seeds: int | None) -> str:
+    """'3 test trials × 3 noise seeds, 3 splits' for the rows of one task."""
+    trials, splits = int(rows["n_trials"].max()), int(rows["n_splits"].max())
+    seeds = f" × {noise_seeds} noise seed{'s' * (noise_seeds != 1)}" if noise_seeds else ""
+    return f"{trials} test trial{'s' * (trials != 1)}{seeds}, {splits} split{'s' * (splits != 1)}"
+
+
+def _error_bars_note(noisy: pd.DataFrame) -> str:
+    if int(noisy["n_splits"].max()) > 1:
+        return "mean over test trials and noise seeds; error bars: std over splits"
+    return "mean over test trials and noise seeds; one split, so no error bars"
+
+
 def plot_confusions(confusions: dict[str, np.ndarray], task: Task, title: str, path: str | Path) -> Path:
-    """One row of row-normalised confusion matrices, one per method: true step down, predicted across."""
+    """Row-normalised confusion matrices, one panel per method in a grid: true step down (named), predicted across."""
     for method, counts in confusions.items():
         if np.shape(counts) != (task.n_steps, task.n_steps):
             raise ValueError(
                 f"{method}: confusion matrix of shape {np.shape(counts)}, expected "
                 f"({task.n_steps}, {task.n_steps}) for task {task.name!r}"
             )
-    # An ImageGrid places the square panels and their colour bar directly: a layout engine would
-    # measure every tick label and take several times as long.
-    figure = Figure(figsize=(2.55 * len(confusions) + 1.4, 3.6))
-    figure.subplots_adjust(left=0.02, right=0.98, bottom=0.14, top=0.82)
+    n_cols = min(len(confusions), CONFUSION_COLUMNS)
+    n_rows = -(-len(confusions) // n_cols)
+    names = [task.step_name(s) for s in range(task.n_steps)]
+    # Room on the left for the longest step name; an ImageGrid places the square panels directly
+    # (a layout engine would measure every tick label, several times as slow).
+    left = 0.15 + 0.055 * max(len(n) for n in names)
+    panel = 2.2
+    width = panel * n_cols + left + 0.9
+    figure = Figure(figsize=(width, panel * n_rows + 0.35 * n_rows + 0.8))
     grid = ImageGrid(
-        figure, 111, nrows_ncols=(1, len(confusions)), axes_pad=0.15, share_all=True,
-        cbar_mode="single", cbar_location="right", cbar_pad=0.12, cbar_size="4%",
+        figure, (left / width, 0.45 / figure.get_figheight(), 1 - (left + 0.75) / width,
+                 1 - 1.05 / figure.get_figheight()),
+        nrows_ncols=(n_rows, n_cols), axes_pad=(0.12, 0.38), share_all=True, label_mode="L",
+        cbar_mode="single", cbar_location="right", cbar_pad=0.1, cbar_size="4%",
     )
-    ticks = np.arange(0, task.n_steps, -(-task.n_steps // MAX_TICKS))
+    ticks = np.arange(task.n_steps)
     for ax, (method, counts) in zip(grid, confusions.items()):
         totals = counts.sum(axis=1, keepdims=True)
         # A step with no true frames gets an empty row rather than 0/0.
         shares = np.divide(counts, totals, out=np.zeros(counts.shape), where=totals > 0)
         image = ax.imshow(shares, cmap="Blues", vmin=0.0, vmax=1.0)
-        ax.set(title=method, xlabel="predicted step", xticks=ticks, yticks=ticks)
-        ax.tick_params(labelsize=7)
-    grid[0].set_ylabel("true step")
-    grid.cbar_axes[0].colorbar(image, label="share of the true step's frames")
-    figure.suptitle(title)
+        ax.set_title(method, fontsize=8)
+        ax.set(xticks=ticks, yticks=ticks, yticklabels=names)
+        ax.tick_params(labelsize=SMALL, length=2)
+    for ax in grid[len(confusions):]:
+        ax.set_visible(False)
+    for ax in grid.axes_column[0]:
+        ax.set_ylabel("true step", fontsize=7.5)
+    for ax in grid.axes_row[-1]:
+        ax.set_xlabel("predicted step", fontsize=7.5)
+    bar = grid.cbar_axes[0].colorbar(image)
+    bar.set_label("share of the true step's frames", fontsize=7.5)
+    bar.ax.tick_params(labelsize=SMALL)
+    figure.suptitle(title, fontsize=9.5, y=1 - 0.2 / figure.get_figheight(), va="top")
     return _save(figure, path)
 
 
@@ -93,31 +142,44 @@ def plot_example_trial(
     title: str,
     path: str | Path,
 ) -> Path:
-    """One trial over time: true and estimated steps above, the input action of each frame below."""
+    """One trial over time, as small multiples: a panel per method (its estimate over the true step), the input below.
+
+    The step axes name every step; the bottom panel shows the input action of each frame (the most
+    probable one for soft input).
+    """
     observations = np.asarray(observations)
     actions = observations.argmax(axis=1) if observations.ndim == 2 else observations
     for name, values in {"observations": actions, **predictions}.items():
         if len(values) != len(true_steps):
             raise ValueError(f"{name}: {len(values)} frames, but the true steps have {len(true_steps)}")
     seconds = np.arange(len(true_steps)) / fps
-    figure = Figure(figsize=(11, 6.5), layout="constrained")
-    steps_ax, actions_ax = figure.subplots(
-        2, 1, sharex=True, height_ratios=[3, max(1.2, 0.22 * task.n_actions)]
-    )
-    steps_ax.step(seconds, true_steps, where="post", color="black", alpha=0.3, linewidth=5, label="true step")
-    for name, predicted in predictions.items():
-        steps_ax.step(seconds, predicted, where="post", linewidth=1.2, label=name)
-    steps_ax.set(ylabel="step", ylim=(-0.5, task.n_steps - 0.5), title=title)
-    steps_ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-    steps_ax.grid(alpha=0.3)
-    steps_ax.legend(loc="lower right", fontsize=8)
-    actions_ax.scatter(seconds, actions, s=6, marker="|", linewidths=1, color="tab:gray")
-    actions_ax.set(
-        xlabel="time (s)", ylabel="input action", ylim=(-0.5, task.n_actions - 0.5),
-        yticks=np.arange(task.n_actions), yticklabels=task.action_names, xlim=(0, seconds[-1]),
-    )
-    actions_ax.tick_params(axis="y", labelsize=7)
-    actions_ax.grid(alpha=0.3, axis="y")
+    step_height = max(1.1, 0.1 * task.n_steps)
+    action_height = max(0.8, 0.12 * task.n_actions)
+    heights = [step_height] * len(predictions) + [action_height]
+    figure = Figure(figsize=(8, sum(heights) + 0.25 * len(heights) + 0.8), layout="constrained")
+    axes = figure.subplots(len(heights), 1, sharex=True, height_ratios=heights)
+    colours = method_colours(list(predictions))
+    step_names = [task.step_name(s) for s in range(task.n_steps)]
+    for ax, (name, predicted) in zip(axes, predictions.items()):
+        ax.step(seconds, true_steps, where="post", color="0.55", alpha=0.45, linewidth=4, label="true step")
+        ax.step(seconds, predicted, where="post", color=colours[name], linewidth=1.1, label="estimate")
+        ax.set_ylim(-0.6, task.n_steps - 0.4)
+        ax.set_yticks(np.arange(task.n_steps), step_names)
+        ax.text(0.005, 0.96, name, transform=ax.transAxes, ha="left", va="top", fontsize=8, fontweight="bold",
+                bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1.5})
+        ax.grid(alpha=0.25)
+        ax.tick_params(axis="y", labelsize=SMALL, length=2)
+    axes[0].legend(loc="lower right", fontsize=7, ncols=2, framealpha=0.85)
+    actions_ax = axes[-1]
+    actions_ax.scatter(seconds, actions, s=4, marker="|", linewidths=0.8, color="0.3")
+    actions_ax.set_ylim(-0.6, task.n_actions - 0.4)
+    actions_ax.set_yticks(np.arange(task.n_actions), task.action_names)
+    actions_ax.set(xlabel="time (s)", xlim=(0, seconds[-1]))
+    actions_ax.set_title("input action per frame", fontsize=8, loc="left")
+    actions_ax.tick_params(axis="y", labelsize=SMALL, length=2)
+    actions_ax.grid(alpha=0.25, axis="y")
+    figure.supylabel("step (index: action)", fontsize=8)
+    figure.suptitle(title, fontsize=9.5)
     return _save(figure, path)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from stagetrack.datasets.synthetic import SYNTHETIC_PREFIX, synthetic_title
 from stagetrack.errors import DataError
 from stagetrack.task import builtin_task_names, load_task
 
@@ -51,7 +52,8 @@ def paper_table_frame(summary: pd.DataFrame) -> pd.DataFrame:
     """The numbers of :func:`paper_table`: per condition and method, Acc and F1 (and std) per column group.
 
     Column groups are the tasks (by title), then "IKEA ASM" (mean over the IKEA ASM tasks, when
-    there are at least two; "IKEA-like" for synthetic ones) and "Average" (mean over all tasks, when there are at least two). A
+    there are at least two; "IKEA-like (synthetic)" for synthetic ones) and "Average" (mean over all
+    tasks, when there are at least two). A
     mean over tasks is missing when one of them lacks the row, so that averages stay comparable;
     it has no std, since the summary does not keep the per-split values it would need.
     """
@@ -66,7 +68,7 @@ def paper_table_frame(summary: pd.DataFrame) -> pd.DataFrame:
     ikea = summary.loc[ikea_rows, "task"].unique()
     if len(ikea) >= 2:
         real = bool((summary.loc[ikea_rows, "dataset"] == IKEA_ASM).all())
-        groups["IKEA ASM" if real else "IKEA-like"] = _mean_over_tasks([groups[task_title(t)] for t in ikea])
+        groups["IKEA ASM" if real else "IKEA-like (synthetic)"] = _mean_over_tasks([groups[task_title(t)] for t in ikea])
     if len(tasks) >= 2:
         groups["Average"] = _mean_over_tasks([groups[task_title(t)] for t in tasks])
     table = rows.reset_index(drop=True)
@@ -115,8 +117,17 @@ def segment_table(summary: pd.DataFrame) -> str:
 
 
 def task_title(name: str) -> str:
-    """The title of a built-in task, else its name."""
-    return (load_task(name).title or name) if name in builtin_task_names() else name
+    """The title of a built-in task or of its synthetic version ("Lack Side Table (synthetic)"), else the name."""
+    base = name.removeprefix(SYNTHETIC_PREFIX)
+    if base not in builtin_task_names():
+        return name
+    title = load_task(base).title or base
+    return title if base == name else synthetic_title(title)
+
+
+def condition_title(condition: str, noise: bool) -> str:
+    """A condition as figure titles name it: "noise 0.3", or the recognizer ("recognizer stgcn")."""
+    return f"noise {condition}" if noise else f"recognizer {condition}"
 
 
 def method_label(method: str, online: bool) -> str:

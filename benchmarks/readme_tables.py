@@ -1,0 +1,192 @@
+"""The README's tables, written from run folders, so that its figures cannot drift from the runs.
+
+    python benchmarks/readme_tables.py update [README.md]     rewrite every generated region
+    python benchmarks/readme_tables.py check [README.md]      exit 1 if a region differs from its runs
+    python benchmarks/readme_tables.py keep RUN_DIR NAME      copy a run's results.csv and config.json to docs/runs/NAME
+    python benchmarks/readme_tables.py show SPEC              print what a region with this spec holds
+
+A generated region of the README is the text between ``<!-- generated: SPEC -->`` and
+``<!-- end generated -->``; SPEC is a kind and its arguments, paths relative to the README:
+
+    paper RUN [--tasks a,b] [--methods a,b] [--conditions a,b]
+        the command of the run and its accuracy/F1 table in the paper's layout (results.csv)
+    timing RUN [RUN ...]
+        each run's command, worker processes, wall time and machine load (config.json)
+    speed RUN
+        frames per second of every tracker and what the input check costs (benchmarks/speed.py --out)
+    inspect DATA
+        per task of a data folder: trials, how many follow the script, mean length
+
+The runs the README quotes are kept, small (``results.csv`` and ``config.json``), under
+``docs/runs/<name>/``; ``tests/test_readme.py`` checks that every region equals what this script
+writes from them, and that the prose of the results quotes only numbers those tables hold.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shlex
+import shutil
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pandas as pd
+
+from stagetrack.reports import paper_table
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+REGION = re.compile(r"(<!-- generated: (?P<spec>.+?) -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
+KEPT = ("results.csv", "config.json")
+
+
+def read_results(run: Path) -> pd.DataFrame:
+    """A run's ``results.csv``, conditions kept as text ("0.0", "stgcn")."""
+    return pd.read_csv(run / "results.csv", dtype={"condition": str})
+
+
+def read_meta(run: Path) -> dict:
+    """A run's ``config.json``."""
+    return json.loads((run / "config.json").read_text())
+
+
+def paper(root: Path, args: list[str]) -> str:
+    """The run's command and its accuracy/F1 table, optionally for some tasks, methods or conditions."""
+    parser = argparse.ArgumentParser(prog="paper")
+    parser.add_argument("run", type=Path)
+    for name in ("tasks", "methods", "conditions"):
+        parser.add_argument(f"--{name}", type=lambda text: text.split(","))
+    options = parser.parse_args(args)
+    results = read_results(root / options.run)
+    for column, wanted in (("task", options.tasks), ("method", options.methods), ("condition", options.conditions)):
+        if wanted is not None:
+            missing = sorted(set(wanted) - set(results[column]))
+            if missing:
+                raise SystemExit(f"{options.run}: no {column} {', '.join(missing)} in results.csv")
+            results = results[results[column].isin(wanted)]
+    return f"```bash\n{read_meta(root / options.run)['command']}\n```\n\n{paper_table(results)}\n"
+
+
+def timing(root: Path, args: list[str]) -> str:
+    """Each run's command, worker processes, wall time and the machine's load when it started."""
+    lines = ["| command | workers | wall time | load (1 min) at start |", "| --- | ---: | ---: | ---: |"]
+    for run in args:
+        meta = read_meta(root / run)
+        timed = meta.get("timing") or {}
+        if timed.get("elapsed_s") is None:
+            raise SystemExit(f"{run}/config.json: no wall time recorded (rerun it with this stagetrack)")
+        load = timed.get("load_average_1min")
+        lines.append(
+            f"| `{meta['command']}` | {timed['workers']} | {_duration(timed['elapsed_s'])} | "
+            f"{'–' if load is None else f'{load:.1f}'} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _duration(seconds: float) -> str:
+    minutes, rest = divmod(round(seconds), 60)
+    return f"{minutes} min {rest:02d} s" if minutes else f"{seconds:.1f} s"
+
+
+def speed(root: Path, args: list[str]) -> str:
+    """The speed run's command, frames per second and the share of an update the input check takes."""
+    (run,) = args
+    results = pd.read_csv(root / run / "results.csv")
+    meta = read_meta(root / run)
+    lines = [
+        f"```bash\n{meta['command']}\n```",
+        "",
+        "| method | hard input (frames/s) | soft input (frames/s) | input check, hard | input check, soft |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    for method, rows in results.groupby("method", sort=False):
+        by_input = rows.set_index("input")
+        cells = [f"{by_input.at[kind, 'frames_per_s']:,.0f}" for kind in ("hard", "soft")]
+        cells += [_share(by_input.at[kind, "check_share"]) for kind in ("hard", "soft")]
+        lines.append(f"| {method} | {' | '.join(cells)} |")
+    return "\n".join(lines) + "\n"
+
+
+def _share(value: float) -> str:
+    return "–" if pd.isna(value) else f"{100 * value:.1f} %"
+
+
+def inspect(root: Path, args: list[str]) -> str:
+    """Per task of a data folder: trials, how many follow the script exactly, their mean length."""
+    from stagetrack.datasets import open_data
+    from stagetrack.datasets.deviations import deviation_report
+
+    (data,) = args
+    folder = open_data(root / data)
+    lines = ["| task | trials | follow the script | mean length (s) |", "| --- | ---: | ---: | ---: |"]
+    for task in deviation_report(folder.trials()):
+        lines.append(f"| {task.title} | {task.n_trials} | {task.n_following} | {task.mean_length_s:.0f} |")
+    skipped = folder.untracked_videos()
+    note = "; ".join(f"{count} videos of {name} skipped (no task)" for name, count in skipped.items())
+    return "\n".join(lines) + "\n" + (f"\n{note}.\n" if note else "")
+
+
+RENDERERS: dict[str, Callable[[Path, list[str]], str]] = {
+    "paper": paper, "timing": timing, "speed": speed, "inspect": inspect,
+}
+
+
+def render(spec: str, root: Path) -> str:
+    """What a region with ``spec`` holds, paths relative to ``root``."""
+    kind, *args = shlex.split(spec)
+    if kind not in RENDERERS:
+        raise SystemExit(f"unknown region kind {kind!r}: expected one of {', '.join(RENDERERS)}")
+    return RENDERERS[kind](root, args)
+
+
+def regions(text: str) -> list[re.Match]:
+    """Every generated region of a README's text."""
+    return list(REGION.finditer(text))
+
+
+def updated(text: str, root: Path) -> str:
+    """The README's text with every generated region rewritten."""
+    return REGION.sub(lambda m: m.group(1) + render(m.group("spec"), root) + m.group(4), text)
+
+
+def keep(run: Path, name: str, root: Path) -> Path:
+    """Copy a run's ``results.csv`` and ``config.json`` to ``docs/runs/<name>/``."""
+    target = root / "docs" / "runs" / name
+    target.mkdir(parents=True, exist_ok=True)
+    for file in KEPT:
+        shutil.copyfile(run / file, target / file)
+    return target
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line; see the module docstring."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    for name in ("update", "check"):
+        commands.add_parser(name).add_argument("readme", type=Path, nargs="?", default=README)
+    kept = commands.add_parser("keep")
+    kept.add_argument("run", type=Path)
+    kept.add_argument("name")
+    commands.add_parser("show").add_argument("spec")
+    args = parser.parse_args(argv)
+    if args.command == "keep":
+        print(keep(args.run, args.name, README.parent))
+    elif args.command == "show":
+        print(render(args.spec, README.parent), end="")
+    else:
+        text = args.readme.read_text()
+        new = updated(text, args.readme.parent)
+        if args.command == "update":
+            args.readme.write_text(new)
+            print(f"{args.readme}: {len(regions(text))} regions written")
+        elif new != text:
+            stale = [m.group("spec") for m in regions(text) if render(m.group("spec"), args.readme.parent) != m.group("body")]
+            print(f"{args.readme}: regions differ from their runs: {'; '.join(stale)}", file=sys.stderr)
+            return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
