@@ -6,7 +6,7 @@ PYTHON ?= python3
 TORCH ?= torch==2.13.0
 BIN := $(VENV)/bin
 
-.PHONY: setup reproduce test bench-speed
+.PHONY: setup reproduce test bench-speed readme
 
 setup: $(VENV)/.installed
 
@@ -24,4 +24,8 @@ test: setup
 	$(BIN)/pytest -n 2 --durations=10
 
 bench-speed: setup
-	$(BIN)/python benchmarks/speed.py
+	$(BIN)/python benchmarks/speed.py --out runs/speed
+
+# Rewrite the README's generated tables from the runs kept in docs/runs/ (see the README's Development).
+readme: setup
+	$(BIN)/python benchmarks/readme_tables.py update

@@ -70,8 +70,11 @@ def paper(root: Path, args: list[str]) -> str:
 
 
 def timing(root: Path, args: list[str]) -> str:
-    """Each run's command, worker processes, wall time and the machine's load when it started."""
-    lines = ["| command | workers | wall time | load (1 min) at start |", "| --- | ---: | ---: | ---: |"]
+    """Each run's command, networks trained, worker processes, wall time and the machine's load when it started."""
+    lines = [
+        "| command | networks trained | workers | wall time | load (1 min) at start |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
     for run in args:
         meta = read_meta(root / run)
         timed = meta.get("timing") or {}
@@ -79,10 +82,16 @@ def timing(root: Path, args: list[str]) -> str:
             raise SystemExit(f"{run}/config.json: no wall time recorded (rerun it with this stagetrack)")
         load = timed.get("load_average_1min")
         lines.append(
-            f"| `{meta['command']}` | {timed['workers']} | {_duration(timed['elapsed_s'])} | "
-            f"{'–' if load is None else f'{load:.1f}'} |"
+            f"| `{meta['command']}` | {_networks_trained(meta['notes'])} | {timed['workers']} | "
+            f"{_duration(timed['elapsed_s'])} | {'–' if load is None else f'{load:.1f}'} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _networks_trained(notes: list[str]) -> str:
+    """From the run's note "networks: 5 trained, 0 loaded; ...": "5 of 5"; "–" without networks."""
+    found = next((re.match(r"networks: (\d+) trained, (\d+) loaded", n) for n in notes if n.startswith("networks: ")), None)
+    return "–" if found is None else f"{found[1]} of {int(found[1]) + int(found[2])}"
 
 
 def _duration(seconds: float) -> str:

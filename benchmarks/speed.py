@@ -4,14 +4,18 @@
 
 The input is noisy synthetic trials of the task (every step's action for 1-4 s, 10 % of the
 frames replaced by another action), tiled to the requested number of frames. Online trackers are
-timed through their ``update`` loop, offline ones through ``predict``, one trial at a time.
+timed through their ``update`` loop, offline ones through ``predict``, one trial at a time, in
+frames per second of CPU time.
 
-What the per-frame input check of ``update`` costs: each online tracker is timed again with the
-check bypassed (the protocol's ``_observation`` replaced by the identity; for the rule trackers,
-which check inline, ``_observe`` replaced by the same run counting without the checks), the two
-timings interleaved over ``--repeats`` rounds, best of each kept; the check's share is
-``1 - checked rate / unchecked rate``. A bypass that leaves a check in place is detected (the
-tracker still rejects an out-of-range action) and reported as missing rather than as free.
+What the per-frame input check of ``update`` costs: two copies of each online tracker are timed,
+one as it is and one with the check bypassed (the protocol's ``_observation`` replaced by the
+identity; for the rule trackers, which check inline, ``_observe`` replaced by the same run
+counting without the checks), the two timings interleaved over ``--repeats`` rounds, best of each
+kept; the check's share is ``1 - checked rate / unchecked rate``. Both are copies because a copy
+runs up to 1.5x faster than a tracker that was built and fitted in place (Python lays out its
+attributes anew), which would swamp the check. A bypass is used only if it follows a trial exactly as the
+tracker does and no longer rejects an out-of-range action; otherwise the share is reported as
+missing rather than as free.
 
 Prints a Markdown table; ``--out DIR`` also writes ``DIR/results.csv`` and ``DIR/config.json``
 (command, versions, machine load), the run folder that ``benchmarks/readme_tables.py`` reads.
@@ -27,6 +31,7 @@ import shlex
 import sys
 import time
 from pathlib import Path
+from types import MethodType
 
 import numpy as np
 import pandas as pd
@@ -73,8 +78,12 @@ def long_input(trials: list[Trial], n_frames: int, rng: np.random.Generator) -> 
 
 
 def frames_per_second(tracker: Tracker, trials: list[np.ndarray]) -> float:
-    """How many frames the tracker gets through per second, over trials of observations."""
-    start = time.perf_counter()
+    """How many frames the tracker gets through per second of CPU time, over trials of observations.
+
+    CPU time (``time.process_time``), not wall time, so that other work on a shared machine does
+    not count against the tracker.
+    """
+    start = time.process_time()
     for observations in trials:
         if tracker.online:
             tracker.reset()
@@ -83,24 +92,36 @@ def frames_per_second(tracker: Tracker, trials: list[np.ndarray]) -> float:
                 update(observation)
         else:
             tracker.predict(np.asarray(observations))
-    return sum(len(o) for o in trials) / (time.perf_counter() - start)
+    return sum(len(o) for o in trials) / (time.process_time() - start)
 
 
-def unchecked(tracker: Tracker) -> Tracker | None:
-    """A copy of an online tracker with its per-frame input check bypassed, or None if the check stays."""
-    copied = copy.deepcopy(tracker)
-    if isinstance(copied, _RuleTracker):
-        copied._observe = lambda observation: _count_run(copied, observation)
-    else:
-        copied._observation = lambda observation, nan_check=True: observation
-    copied.reset()
+def with_and_without_check(tracker: Tracker, sample: list) -> tuple[Tracker, Tracker] | None:
+    """Two copies of an online tracker, alike but for the per-frame input check: kept, and bypassed.
+
+    Both copies have the checking method set on the instance (the class's own, or the bypass), so
+    that they differ in nothing else. The bypass counts only if it follows ``sample`` (valid
+    observations of one trial) exactly as the tracker does and no longer rejects an out-of-range
+    action; otherwise None.
+    """
+    name, bypass = ("_observe", _count_run) if isinstance(tracker, _RuleTracker) else ("_observation", _identity)
+    checked, free = copy.deepcopy(tracker), copy.deepcopy(tracker)
+    setattr(checked, name, MethodType(getattr(type(tracker), name), checked))
+    setattr(free, name, MethodType(bypass, free))
+    if _steps(free, sample) != _steps(tracker, sample):
+        return None
+    free.reset()
     try:
-        copied.update(copied.task.n_actions)  # out of range: only a check would call this a DataError
+        free.update(free.task.n_actions)  # out of range: only a check would call this a DataError
     except DataError:
         return None
     except Exception:  # noqa: BLE001 - unchecked, the tracker fails however its arithmetic fails
         pass
-    return copied
+    return checked, free
+
+
+def _identity(tracker: Tracker, observation, nan_check: bool = True):
+    """The protocol's ``_observation`` without its checks."""
+    return observation
 
 
 def _count_run(tracker: _RuleTracker, observation) -> int:
@@ -114,16 +135,21 @@ def _count_run(tracker: _RuleTracker, observation) -> int:
     return action
 
 
+def _steps(tracker: Tracker, observations: list) -> list[int]:
+    tracker.reset()
+    return [tracker.update(o) for o in observations]
+
+
 def timed(tracker: Tracker, inputs: dict[str, list], repeats: int) -> list[dict]:
-    """Frames per second per input kind, with the input check's share of an update where it can be bypassed."""
-    bypassed = unchecked(tracker) if tracker.online else None
+    """Frames per second per input kind, and the input check's share of an update where it can be bypassed."""
     rows = []
     for kind, observations in inputs.items():
+        pair = with_and_without_check(tracker, observations[0]) if tracker.online else None
         checked, free = [], []
         for _ in range(repeats):
-            checked.append(frames_per_second(tracker, observations))
-            if bypassed is not None:
-                free.append(frames_per_second(bypassed, observations))
+            checked.append(frames_per_second(pair[0] if pair else tracker, observations))
+            if pair is not None:
+                free.append(frames_per_second(pair[1], observations))
         rate = max(checked)
         share = 1 - rate / max(free) if free else float("nan")
         rows.append({"method": tracker.name, "input": kind, "frames_per_s": rate,
@@ -164,7 +190,8 @@ def main(argv: list[str] | None = None) -> None:
                 sys.modules["torch"].set_num_threads(1)
             rows += timed(tracker, inputs, args.repeats)
 
-    command = shlex.join(["python", *sys.argv])
+    # As it is rerun from the repository root, wherever this copy of the script lies.
+    command = shlex.join(["python", f"benchmarks/{Path(__file__).name}", *sys.argv[1:]])
     print(f"{task.name}: {args.frames} frames, {task.n_steps} steps, {task.n_actions} actions, one thread\n")
     print("| method | input | frames/s | input check |\n| --- | --- | ---: | ---: |")
     for row in rows:

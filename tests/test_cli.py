@@ -57,7 +57,7 @@ def test_a_bad_config_file_names_the_file_and_field(tmp_path):
 @pytest.mark.parametrize(
     ("command", "defaults"),
     [
-        (["bench", "noise"], {"--data": "synthetic trials", "--noise": "0.0,0.1,0.2,0.3,0.5", "--seeds": "3",
+        (["bench", "noise"], {"--data": "synthetic trials", "--noise": "0.0,0.1,0.2,0.3,0.5", "--seeds": "3; 1 on synthetic trials",
                               "--split-seeds": "1", "--split": "random", "--models": "runs/models",
                               "--jobs": "all cores", "--methods": "all installed", "--tasks": "all"}),
         (["bench", "har"], {"--predictions": "stgcn", "--soft": "--top1", "--models": "runs/models"}),

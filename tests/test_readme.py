@@ -1,26 +1,90 @@
-"""The README's promises: its Python example runs, and its quick start names the Makefile targets."""
+"""The README's promises: its Python example runs anywhere, its quick start names the Makefile
+targets, and every table and figure it quotes is what benchmarks/readme_tables.py writes from the
+run folders kept in docs/runs/."""
 
+import importlib.util
 import re
 from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+SPEC = importlib.util.spec_from_file_location("readme_tables", ROOT / "benchmarks" / "readme_tables.py")
+readme_tables = importlib.util.module_from_spec(SPEC)
+SPEC.loader.exec_module(readme_tables)
 
 
-@pytest.mark.realdata
-def test_python_example_runs(shared_data, monkeypatch, capsys):
+def section(title: str) -> str:
+    return re.search(rf"\n## {re.escape(title)}\n(.*?)(?=\n## |\Z)", README.read_text(), re.S).group(1)
+
+
+def test_python_example_runs_from_any_folder(tmp_path, monkeypatch, capsys):
     example = re.search(r"```python\n(.*?)```", README.read_text(), re.S).group(1)
-    monkeypatch.chdir(README.parent)  # the example reads ../shared/data from the repository root
+    monkeypatch.chdir(tmp_path)
     exec(compile(example, "README.md", "exec"), {})
-    assert re.match(r"\d+: ", capsys.readouterr().out)
+    assert re.fullmatch(r"\d+: .+\n", capsys.readouterr().out)
+
+
+def test_python_example_maps_class_ids_to_action_indices():
+    example = re.search(r"```python\n(.*?)```", README.read_text(), re.S).group(1)
+    assert "action_index(" in example and "update(" in example
 
 
 def test_quick_start_is_two_make_targets_that_exist():
-    text = README.read_text()
-    quick = re.search(r"## Quick start.*?```bash\n(.*?)```", text, re.S).group(1)
+    quick = re.search(r"```bash\n(.*?)```", section("Quick start"), re.S).group(1)
     commands = [line.split("#")[0].strip() for line in quick.splitlines() if line.strip()]
     assert commands == ["make reproduce", "make test"]
-    makefile = (README.parent / "Makefile").read_text()
+    makefile = (ROOT / "Makefile").read_text()
     assert "\nreproduce: setup" in makefile and "\ntest: setup" in makefile
-    assert "make test" in (README.parent / ".ci" / "run").read_text()
+    assert "make test" in (ROOT / ".ci" / "run").read_text()
+
+
+def _regions():
+    return readme_tables.regions(README.read_text())
+
+
+def _needs_data(spec: str) -> bool:
+    return spec.startswith("inspect ")
+
+
+@pytest.mark.parametrize("spec", [m.group("spec") for m in _regions()])
+def test_every_generated_region_equals_what_its_runs_give(spec, request):
+    if _needs_data(spec):
+        request.getfixturevalue("shared_data")
+    body = next(m.group("body") for m in _regions() if m.group("spec") == spec)
+    assert body == readme_tables.render(spec, ROOT), f"rerun: python benchmarks/readme_tables.py update ({spec})"
+
+
+def test_kept_runs_are_small_and_every_one_is_quoted():
+    quoted = {part for m in _regions() for part in m.group("spec").split() if part.startswith("docs/runs/")}
+    kept = {str(p.relative_to(ROOT)) for p in (ROOT / "docs" / "runs").iterdir() if p.is_dir()}
+    assert kept == quoted
+    for run in kept:
+        assert sorted(p.name for p in (ROOT / run).iterdir()) == sorted(readme_tables.KEPT), run
+
+
+def test_every_table_with_figures_is_generated():
+    text = README.read_text()
+    outside = readme_tables.REGION.sub("", text).splitlines()
+    numeric = [line for line in outside if re.fullmatch(r"\|(\s*:?-+:?\s*\|)+", line) and "-:" in line]
+    assert numeric == [], "a table with right-aligned (numeric) columns is written by hand"
+
+
+def test_results_prose_quotes_only_numbers_of_the_generated_tables():
+    """Outside its tables, the results section cites a number only if a table holds it (or the paper does)."""
+    text = section("Results on the real data")
+    tables = "".join(m.group("body") for m in _regions())
+    prose = re.sub(r"```.*?```", "", readme_tables.REGION.sub("", text), flags=re.S)
+    cited = re.findall(r"(paper |[\s(])(\d+\.\d+)", prose)
+    assert cited, "the results prose cites no figures at all"
+    unknown = [
+        number for before, number in cited
+        if before != "paper " and not re.search(rf"(?<![\d.]){re.escape(number)}(?!\d)", tables)
+    ]
+    assert unknown == [], f"numbers in the prose that no generated table holds: {unknown}"
+
+
+def test_readme_tables_can_show_a_kept_run():
+    run = next(m.group("spec") for m in _regions() if m.group("spec").startswith("paper "))
+    assert readme_tables.render(run, ROOT).startswith("```bash\nstagetrack ")

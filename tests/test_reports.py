@@ -13,9 +13,10 @@ from stagetrack.reports import (
     SUMMARY_COLUMNS,
     paper_table,
     paper_table_frame,
-    plot_confusions,
-    plot_example_trial,
-    plot_f1_vs_noise,
+    confusion_figure,
+    example_trial_figure,
+    f1_vs_noise_figure,
+    save_figure,
     segment_table,
     summarise,
 )
@@ -166,32 +167,96 @@ def _is_png(path) -> bool:
     return path.read_bytes()[:8] == PNG_MAGIC and path.stat().st_size > 5_000
 
 
-def test_f1_vs_noise_plot(per_trial, tmp_path):
-    path = plot_f1_vs_noise(summarise(per_trial), tmp_path / "f1.png")
-    assert _is_png(path)
+def test_f1_vs_noise_plot_has_error_bars_and_says_what_each_point_rests_on(per_trial, tmp_path):
+    summary = summarise(per_trial)
+    figure = f1_vs_noise_figure(summary, noise_seeds=2)
+    panels = [ax for ax in figure.axes if ax.get_visible()]
+    assert len(panels) == len(DATASETS)
+    assert panels[0].get_title() == "HA4M Gear Train\n2 test trials × 2 noise seeds, 2 splits"
+    # One line per method, with error bars (std over splits); the offline one dashed.
+    assert len(panels[0].containers) == len(METHODS) and all(c.has_yerr for c in panels[0].containers)
+    styles = {c.get_label(): c.lines[0].get_linestyle() for c in panels[1].containers}
+    assert styles == {"baseline": "-", "hmm": "-", "hmm-viterbi (offline)": "--"}
+    assert "error bars: std over splits" in figure.legends[0].get_title().get_text()
+    one_split = f1_vs_noise_figure(summarise(per_trial[per_trial["split_seed"] == 0]), noise_seeds=2)
+    assert not any(c.has_yerr for ax in one_split.axes for c in ax.containers)
+    assert "one split, so no error bars" in one_split.legends[0].get_title().get_text()
+    assert _is_png(save_figure(figure, tmp_path / "f1.png"))
     with pytest.raises(ValueError, match="noise"):
-        plot_f1_vs_noise(summarise(per_trial[per_trial["condition"] == "stgcn"]), tmp_path / "none.png")
+        f1_vs_noise_figure(summarise(per_trial[per_trial["condition"] == "stgcn"]))
 
 
-def test_confusion_plot(tmp_path):
-    task = load_task("lack_side_table")
+def _confusions(task, methods):
     truth = np.repeat(np.arange(task.n_steps), 20)
     lagging = np.maximum(truth - (np.arange(len(truth)) % 20 < 5), 0)
-    matrices = {method: confusion(truth, predicted, task.n_steps) for method, predicted in
-                [("baseline", lagging), ("hmm", truth)]}
-    assert _is_png(plot_confusions(matrices, task, "Lack Side Table, input 0.0", tmp_path / "c" / "m.png"))
+    return {method: confusion(truth, lagging if i % 2 else truth, task.n_steps) for i, method in enumerate(methods)}
+
+
+def test_confusion_plot_is_a_grid_with_named_steps(tmp_path):
+    task = load_task("ha4m_gear_train")
+    methods = ["baseline", "baseline-prob", "hmm", "hmm-viterbi (offline)", "task-lstm"]
+    figure = confusion_figure(_confusions(task, methods), task, "HA4M Gear Train, noise 0.3")
+    figure.draw_without_rendering()  # the grid places its panels when drawn
+    panels = [ax for ax in figure.axes if ax.get_title() in methods]
+    assert [ax.get_title() for ax in panels] == methods
+    rows = sorted({round(ax.get_position().y0, 3) for ax in panels})
+    assert len(rows) == 2  # three panels a row, not one long strip
+    left = min(panels, key=lambda ax: ax.get_position().x0)
+    assert [t.get_text() for t in left.get_yticklabels()] == [task.step_name(s) for s in range(task.n_steps)]
+    assert figure.get_size_inches()[0] <= 10 and figure._suptitle.get_text() == "HA4M Gear Train, noise 0.3"
+    side = load_task("lack_side_table")
+    assert _is_png(save_figure(confusion_figure(_confusions(side, ["baseline", "hmm"]), side, "t"), tmp_path / "c" / "m.png"))
     with pytest.raises(ValueError, match="shape"):
-        plot_confusions({"hmm": np.eye(3)}, task, "wrong size", tmp_path / "bad.png")
+        confusion_figure({"hmm": np.eye(3)}, side, "wrong size")
 
 
-def test_example_trial_plot_takes_hard_and_soft_input(tmp_path):
+def test_example_trial_plot_is_small_multiples_with_step_names_and_the_input_below(tmp_path):
     task = load_task("lack_side_table")
     truth = np.repeat(np.arange(task.n_steps), 25)
     hard = task.step_actions[truth]
     soft = np.eye(task.n_actions)[hard] * 0.6 + 0.1
-    predictions = {"baseline": np.maximum(truth - 1, 0), "hmm": truth}
+    predictions = {"baseline": np.maximum(truth - 1, 0), "baseline-prob": truth, "hmm": truth}
+    figure = example_trial_figure(task, truth, predictions, hard, 25.0, "trial x, noise 0.3")
+    *panels, actions = figure.axes
+    assert len(panels) == len(predictions)
+    for ax, name in zip(panels, predictions):
+        assert [t.get_text() for t in ax.texts] == [name]
+        assert [t.get_text() for t in ax.get_yticklabels()] == [task.step_name(s) for s in range(task.n_steps)]
+        estimate = ax.get_lines()[1].get_ydata()
+        np.testing.assert_array_equal(estimate, predictions[name])
+    assert [t.get_text() for t in actions.get_yticklabels()] == list(task.action_names)
+    assert figure._suptitle.get_text() == "trial x, noise 0.3"
     for name, observations in (("hard", hard), ("soft", soft)):
         path = tmp_path / f"{name}.png"
-        assert _is_png(plot_example_trial(task, truth, predictions, observations, 25.0, name, path))
+        assert _is_png(save_figure(example_trial_figure(task, truth, predictions, observations, 25.0, name), path))
     with pytest.raises(ValueError, match="frames"):
-        plot_example_trial(task, truth, {"hmm": truth[:-1]}, hard, 25.0, "short", tmp_path / "short.png")
+        example_trial_figure(task, truth, {"hmm": truth[:-1]}, hard, 25.0, "short")
+
+
+def test_a_tiny_run_renders_every_figure_and_labels_synthetic_trials(tmp_path):
+    from stagetrack.config import load_config
+    from stagetrack.experiments import run_benchmark
+    from stagetrack.run_folder import write_run
+
+    config = load_config(None, methods=["baseline", "hmm-viterbi"], tasks=["lack_side_table", "ha4m_gear_train"],
+                         noise=[0.0, 0.3], seeds=2, split_seeds=2, synthetic_trials=4, n_jobs=1, out=tmp_path / "run")
+    folder = write_run(run_benchmark(config, progress=False), config, "stagetrack bench noise ...")
+    figures = sorted(str(p.relative_to(folder)) for p in folder.rglob("*.png"))
+    assert figures == [
+        f"{kind}/synthetic_{task}__{condition}.png"
+        for kind in ("confusion", "examples") for task in ("ha4m_gear_train", "lack_side_table") for condition in ("0.0", "0.3")
+    ] + ["f1_vs_noise.png"]
+    assert all(_is_png(folder / name) for name in figures)
+    report = (folder / "report.md").read_text()
+    assert report.startswith("# stagetrack benchmark: simulated noisy input on synthetic trials\n\n> **Synthetic trials.**")
+    assert all(f"![{name}]({name})" in report for name in figures)
+    table = (folder / "table.md").read_text()
+    assert "Lack Side Table (synthetic) Acc" in table and "HA4M Gear Train (synthetic) F1" in table
+    assert "Lack Side Table Acc" not in table
+
+
+def test_titles_name_the_noise_level_or_the_recognizer():
+    from stagetrack.reports.tables import condition_title
+
+    assert condition_title("0.3", noise=True) == "noise 0.3"
+    assert condition_title("stgcn", noise=False) == "recognizer stgcn"

@@ -19,6 +19,9 @@ TORCH_FREE_METHODS = [m for m in PAPER_METHODS if "lstm" not in m]
 
 #: Where networks are saved and found again when no models folder is given (relative to the working folder).
 DEFAULT_MODELS_DIR = Path("runs/models")
+#: Noise seeds per level by default: 3 on real data; 1 on the synthetic demo, which keeps
+#: ``make reproduce`` to a few minutes (its trials are random draws themselves).
+REAL_SEEDS, SYNTHETIC_SEEDS = 3, 1
 #: Command-line flags of the fields whose flag is not ``--`` + the field name with dashes.
 FLAGS = {"n_jobs": "--jobs", "models_dir": "--models"}
 
@@ -50,10 +53,12 @@ class BenchConfig(BaseModel):
     methods: list[str] = Field(default_factory=default_methods)
     method_params: dict[str, dict[str, Any]] = {}
     noise: list[float] = [0.0, 0.1, 0.2, 0.3, 0.5]
-    seeds: int = Field(default=3, ge=1, description="noise seeds per noise level")
+    seeds: int | None = Field(
+        default=None, ge=1, description=f"noise seeds per noise level; default {REAL_SEEDS}, or {SYNTHETIC_SEEDS} on synthetic trials"
+    )
     predictions: str = "stgcn"
     soft: bool = Field(default=False, description="feed recognizer probability vectors instead of top-1")
-    synthetic_trials: int = Field(default=40, ge=2)
+    synthetic_trials: int = Field(default=15, ge=2, description="synthetic trials per task (as many as the real Lack tasks have)")
     synthetic_seed: int = 0
     ha4m_split: str = "split1"
     models_dir: Path | None = Field(
@@ -73,7 +78,9 @@ class BenchConfig(BaseModel):
         return methods
 
     @model_validator(mode="after")
-    def _default_out(self) -> BenchConfig:
+    def _defaults_that_depend_on_the_data(self) -> BenchConfig:
+        if self.seeds is None:
+            self.seeds = REAL_SEEDS if self.data is not None else SYNTHETIC_SEEDS
         if self.out is None:
             name = "noise" if self.kind == "noise" else f"har-{self.predictions}"
             self.out = Path("runs") / (name if self.data is not None else f"synthetic-{name}")

@@ -186,7 +186,7 @@ def fit_trackers(
         networks = sum(g.trains_network for g in groups)
         if networks:
             where = f"; saved in {config.models_dir}" if config.models_dir is not None else ""
-            notes.append(f"networks: {len(trained)} trained, {networks - len(trained)} loaded or shared{where}")
+            notes.append(f"networks: {len(trained)} trained, {networks - len(trained)} loaded{where}")
     # Methods in the configured order, whatever order the groups finished in.
     return {
         seed: {name: {m: by_method[m] for m in config.methods} for name, by_method in by_task.items()}
@@ -303,7 +303,7 @@ def _jobs(
 def _run_parallel(jobs: list[_Job], n_jobs: int, progress: Progress) -> list[tuple]:
     tasks = (delayed(_score_job)(job) for job in jobs)
     per_condition = Counter(_condition_title(job.conditions[0]) for job in jobs)
-    bars = {title: progress.add(f"scoring {title}", total=n) for title, n in per_condition.items()}
+    bars = {title: progress.add(f"scoring {title}", total=n, queued=True) for title, n in per_condition.items()}
     outputs = []
     for title, output in Parallel(n_jobs=n_jobs, return_as="generator_unordered")(tasks):
         outputs.append(output)

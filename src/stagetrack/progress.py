@@ -33,7 +33,7 @@ class _Task:
     total: int
     completed: int = 0
     status: str = ""
-    started: float = field(default_factory=time.monotonic)
+    started: float | None = None
 
 
 class Progress:
@@ -68,13 +68,20 @@ class Progress:
         self._stop.set()
         self._bars.stop()
 
-    def add(self, description: str, total: int, status: str = "") -> int:
-        """A new task of ``total`` units; returns its id."""
+    def add(self, description: str, total: int, status: str = "", queued: bool = False) -> int:
+        """A new task of ``total`` units; returns its id. A ``queued`` task starts at its first update."""
         with self._lock:
-            task_id = self._bars.add_task(description, total=total, status=status)
+            task_id = self._bars.add_task(description, total=total, status=status, start=not queued)
             self._tasks[task_id] = _Task(description, total, status=status)
-        self._line(f"{description}: started")
+        if not queued:
+            self._start(task_id)
         return task_id
+
+    def _start(self, task_id: int) -> None:
+        task = self._tasks[task_id]
+        task.started = time.monotonic()
+        self._bars.start_task(task_id)
+        self._line(f"{task.description}: started")
 
     def update(self, task_id: int, completed: int | None = None, advance: int = 0,
                total: int | None = None, status: str | None = None) -> None:
@@ -86,6 +93,8 @@ class Progress:
             task.total = task.total if total is None else total
             task.completed = (task.completed if completed is None else completed) + advance
             task.status = task.status if status is None else status
+            if task.started is None:
+                self._start(task_id)
             self._bars.update(task_id, completed=task.completed, total=task.total, status=task.status)
             done = task.completed >= task.total
         if done:
@@ -98,7 +107,7 @@ class Progress:
             if task is None:
                 return
             self._bars.remove_task(task_id)
-        self._line(f"{task.description}: {status} in {time.monotonic() - task.started:.0f} s")
+        self._line(f"{task.description}: {status} in {time.monotonic() - (task.started or time.monotonic()):.0f} s")
 
     def note(self, text: str) -> None:
         """A line that stays, above the bars in a terminal."""
@@ -136,11 +145,12 @@ class Progress:
             self.console.print(f"[{time.strftime('%H:%M:%S')}] {text}", highlight=False, soft_wrap=True)
 
     def _tick(self) -> None:
+        """Every interval, a line per started task (tasks still queued are left out)."""
         while not self._stop.wait(self.interval_s):
             with self._lock:
                 running = [
                     f"{t.description}: {t.completed}/{t.total}" + (f" ({t.status})" if t.status else "")
-                    for t in self._tasks.values()
+                    for t in self._tasks.values() if t.started is not None
                 ]
             for line in running:
                 self._line(line)

@@ -30,9 +30,10 @@ from stagetrack.experiments import BenchResult
 from stagetrack.reports import (
     paper_table,
     paper_table_frame,
-    plot_confusions,
-    plot_example_trial,
-    plot_f1_vs_noise,
+    confusion_figure,
+    example_trial_figure,
+    f1_vs_noise_figure,
+    save_figure,
     segment_table,
     summarise,
 )
@@ -94,9 +95,9 @@ def _timing(started: float | None, config: BenchConfig, load: float | None) -> d
 
 def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> list[str]:
     """Draw every figure of the run, in parallel (matplotlib takes ~0.4 s a figure)."""
-    jobs: list[tuple[str, object, tuple, dict]] = []
+    jobs: list[tuple[str, object, tuple]] = []
     if config.kind == "noise":
-        jobs.append(("f1_vs_noise.png", plot_f1_vs_noise, (summary,), {"noise_seeds": config.seeds}))
+        jobs.append(("f1_vs_noise.png", f1_vs_noise_figure, (summary, config.seeds)))
     tasks = {e.trial.task.name: e.trial.task for e in result.examples.values()}
     online = dict(zip(summary["method"], summary["online"]))
     by_panel: dict[tuple[str, str], dict] = {}
@@ -105,7 +106,7 @@ def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> list
     noise = config.kind == "noise"
     for (task, condition), matrices in sorted(by_panel.items()):
         title = f"{tasks[task].title or task}, {condition_title(condition, noise)}: confusion pooled over the test trials"
-        jobs.append((f"confusion/{task}__{condition}.png", plot_confusions, (matrices, tasks[task], title), {}))
+        jobs.append((f"confusion/{task}__{condition}.png", confusion_figure, (matrices, tasks[task], title)))
     shown = _example_conditions({condition for _, condition in result.examples})
     for (task, condition), e in sorted(result.examples.items()):
         if condition not in shown:
@@ -113,9 +114,14 @@ def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> list
         title = f"{e.trial.task.title or task}: test trial {e.trial.name}, {condition_title(condition, noise)}"
         predictions = {method_label(m, online[m]): steps for m, steps in e.predictions.items()}
         args = (e.trial.task, e.trial.steps, predictions, e.observations, e.trial.fps, title)
-        jobs.append((f"examples/{task}__{condition}.png", plot_example_trial, args, {}))
-    Parallel(n_jobs=config.n_jobs)(delayed(plot)(*args, out / name, **kw) for name, plot, args, kw in jobs)
-    return [name for name, _, _, _ in jobs]
+        jobs.append((f"examples/{task}__{condition}.png", example_trial_figure, args))
+    Parallel(n_jobs=config.n_jobs)(delayed(_draw)(figure, args, out / name) for name, figure, args in jobs)
+    return [name for name, _, _ in jobs]
+
+
+def _draw(figure, args: tuple, path: Path) -> Path:
+    """Make a figure and save it (in a worker process)."""
+    return save_figure(figure(*args), path)
 
 
 def _example_conditions(conditions: set[str]) -> set[str]:

@@ -24,6 +24,7 @@ from stagetrack.cli.common import (
     csv_list,
     reports_data_errors,
 )
+from stagetrack.config import REAL_SEEDS, SYNTHETIC_SEEDS
 
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks in the layout of the paper's tables.")
 
@@ -61,7 +62,8 @@ def bench_noise(
         Optional[str], typer.Option("--noise", help="comma-separated noise levels in [0, 1]", show_default=config_default("noise"))
     ] = None,
     seeds: Annotated[
-        Optional[int], typer.Option("--seeds", help="noise seeds per level", show_default=config_default("seeds"))
+        Optional[int],
+        typer.Option("--seeds", help="noise seeds per level", show_default=f"{REAL_SEEDS}; {SYNTHETIC_SEEDS} on synthetic trials"),
     ] = None,
     out: OutOption = None,
     config: ConfigOption = None,

@@ -28,7 +28,7 @@ Rows are ordered by task, then noise level (recognizer conditions last), then co
 method in the order the methods first appear in the per-trial results.
 """
 
-from stagetrack.reports.plots import plot_confusions, plot_example_trial, plot_f1_vs_noise
+from stagetrack.reports.plots import confusion_figure, example_trial_figure, f1_vs_noise_figure, save_figure
 from stagetrack.reports.tables import (
     METRICS,
     SUMMARY_COLUMNS,
@@ -41,11 +41,12 @@ from stagetrack.reports.tables import (
 __all__ = [
     "METRICS",
     "SUMMARY_COLUMNS",
+    "confusion_figure",
+    "example_trial_figure",
+    "f1_vs_noise_figure",
     "paper_table",
     "paper_table_frame",
-    "plot_confusions",
-    "plot_example_trial",
-    "plot_f1_vs_noise",
+    "save_figure",
     "segment_table",
     "summarise",
 ]

@@ -1,5 +1,8 @@
 """Figures of a run, drawn on Agg canvases without pyplot: nothing is displayed or left open.
 
+Each ``*_figure`` function returns a :class:`~matplotlib.figure.Figure`; :func:`save_figure`
+writes it.
+
 Sized for print: a page-wide figure is at most ~8 inches across, and no text is smaller than
 6 points at that size.
 """
@@ -30,7 +33,7 @@ def method_colours(methods: list[str]) -> dict[str, tuple]:
     return dict(zip(methods, cycle(colormaps["tab10"].colors)))
 
 
-def plot_f1_vs_noise(summary: pd.DataFrame, path: str | Path, noise_seeds: int | None = None) -> Path:
+def f1_vs_noise_figure(summary: pd.DataFrame, noise_seeds: int | None = None) -> Figure:
     """F1 against the noise level, one panel per task, one line per method (offline dashed).
 
     Points are the mean over a split's test trials and ``noise_seeds`` noise seeds, averaged over
@@ -50,10 +53,9 @@ def plot_f1_vs_noise(summary: pd.DataFrame, path: str | Path, noise_seeds: int |
         rows_of_task = noisy[noisy["task"] == task]
         for method, rows in rows_of_task.groupby("method", sort=False):
             rows = rows.sort_values("noise")
-            spread = rows["f1_std"].fillna(0.0)
             online = bool(rows["online"].iloc[0])
             ax.errorbar(
-                rows["noise"], rows["f1"], yerr=spread if (spread > 0).any() else None,
+                rows["noise"], rows["f1"], yerr=rows["f1_std"].fillna(0.0) if rows["n_splits"].max() > 1 else None,
                 color=colours[method], linestyle="-" if online else "--",
                 marker="o", markersize=3.5, capsize=2.5, linewidth=1.2, label=method_label(method, online),
             )
@@ -72,7 +74,7 @@ def plot_f1_vs_noise(summary: pd.DataFrame, path: str | Path, noise_seeds: int |
         legend.values(), legend.keys(), loc="outside lower center", ncols=min(len(legend), 4), frameon=False,
         fontsize=7.5, title=_error_bars_note(noisy), title_fontsize=7.5,
     )
-    return _save(figure, path)
+    return figure
 
 
 def _counts(rows: pd.DataFrame, noise_seeds: int | None) -> str:
@@ -88,7 +90,7 @@ def _error_bars_note(noisy: pd.DataFrame) -> str:
     return "mean over test trials and noise seeds; one split, so no error bars"
 
 
-def plot_confusions(confusions: dict[str, np.ndarray], task: Task, title: str, path: str | Path) -> Path:
+def confusion_figure(confusions: dict[str, np.ndarray], task: Task, title: str) -> Figure:
     """Row-normalised confusion matrices, one panel per method in a grid: true step down (named), predicted across."""
     for method, counts in confusions.items():
         if np.shape(counts) != (task.n_steps, task.n_steps):
@@ -130,18 +132,17 @@ def plot_confusions(confusions: dict[str, np.ndarray], task: Task, title: str, p
     bar.set_label("share of the true step's frames", fontsize=7.5)
     bar.ax.tick_params(labelsize=SMALL)
     figure.suptitle(title, fontsize=9.5, y=1 - 0.2 / figure.get_figheight(), va="top")
-    return _save(figure, path)
+    return figure
 
 
-def plot_example_trial(
+def example_trial_figure(
     task: Task,
     true_steps: np.ndarray,
     predictions: dict[str, np.ndarray],
     observations: np.ndarray,
     fps: float,
     title: str,
-    path: str | Path,
-) -> Path:
+) -> Figure:
     """One trial over time, as small multiples: a panel per method (its estimate over the true step), the input below.
 
     The step axes name every step; the bottom panel shows the input action of each frame (the most
@@ -180,10 +181,11 @@ def plot_example_trial(
     actions_ax.grid(alpha=0.25, axis="y")
     figure.supylabel("step (index: action)", fontsize=8)
     figure.suptitle(title, fontsize=9.5)
-    return _save(figure, path)
+    return figure
 
 
-def _save(figure: Figure, path: str | Path) -> Path:
+def save_figure(figure: Figure, path: str | Path) -> Path:
+    """Write a figure as a PNG (creating its folder) and return the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=DPI)
