@@ -11,7 +11,7 @@ A generated region of the README is the text between ``<!-- generated: SPEC -->`
     paper RUN [--tasks a,b] [--methods a,b] [--conditions a,b]
         the command of the run and its accuracy/F1 table in the paper's layout (results.csv)
     timing RUN [RUN ...]
-        each run's command, worker processes, wall time and machine load (config.json)
+        each run's command, networks trained, workers, wall time, worker CPU time, machine load (config.json)
     speed RUN
         frames per second of every tracker and what the input check costs (benchmarks/speed.py --out)
     inspect DATA
@@ -72,8 +72,8 @@ def paper(root: Path, args: list[str]) -> str:
 def timing(root: Path, args: list[str]) -> str:
     """Each run's command, networks trained, worker processes, wall time and the machine's load when it started."""
     lines = [
-        "| command | networks trained | workers | wall time | load (1 min) at start |",
-        "| --- | ---: | ---: | ---: | ---: |",
+        "| command | networks trained | workers | wall time | worker CPU s: fitting / scoring / figures | load (1 min) at start |",
+        "| --- | ---: | ---: | ---: | ---: | ---: |",
     ]
     for run in args:
         meta = read_meta(root / run)
@@ -83,9 +83,17 @@ def timing(root: Path, args: list[str]) -> str:
         load = timed.get("load_average_1min")
         lines.append(
             f"| `{meta['command']}` | {_networks_trained(meta['notes'])} | {timed['workers']} | "
-            f"{_duration(timed['elapsed_s'])} | {'–' if load is None else f'{load:.1f}'} |"
+            f"{_duration(timed['elapsed_s'])} | {_cpu(timed.get('cpu_s'))} | {'–' if load is None else f'{load:.1f}'} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _cpu(phases: dict[str, float] | None) -> str:
+    """CPU seconds of the worker processes: fitting (every method) / scoring / figures."""
+    if not phases:
+        return "–"
+    fitting = sum(v for k, v in phases.items() if k.startswith("fitting "))
+    return f"{fitting:.0f} / {phases.get('scoring', 0):.0f} / {phases.get('figures', 0):.0f}"
 
 
 def _networks_trained(notes: list[str]) -> str:

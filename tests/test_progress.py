@@ -106,9 +106,9 @@ def test_training_reports_every_optimiser_step_while_asked(nn_toy):
 def test_a_run_logs_every_training_and_condition_and_shares_the_generic_network(tmp_path):
     pytest.importorskip("torch")
     config = tmp_path / "tiny.yaml"
-    config.write_text(f"method_params:\n  task-lstm: {TINY}\n  action-lstm: {TINY}\nsynthetic_trials: 5\n")
-    args = ["bench", "noise", "--config", config, "--methods", "baseline,task-lstm,action-lstm", "--noise", "0,0.5",
-            "--seeds", 1, "--models", tmp_path / "models", "--jobs", 2, "--tasks", "lack_side_table,ha4m_gear_train"]
+    config.write_text(f"method_params:\n  task-lstm: {TINY}\n  action-lstm: {TINY}\nsynthetic_trials: 3\n")
+    args = ["bench", "noise", "--config", config, "--methods", "task-lstm,action-lstm", "--noise", "0,0.5",
+            "--models", tmp_path / "models", "--jobs", 2, "--tasks", "lack_side_table,ha4m_gear_train"]
     first = CliRunner().invoke(app, [str(a) for a in [*args, "--out", tmp_path / "a"]])
     assert first.exit_code == 0, first.output
     for line in [

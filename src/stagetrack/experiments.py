@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from collections import Counter
 from collections.abc import Hashable, Iterator, Sequence
 from contextlib import contextmanager
@@ -58,6 +59,9 @@ class BenchResult:
     examples: dict[tuple[str, str], Example]
     notes: list[str]
     fitted: dict[tuple[int, str], FittedTask] = field(default_factory=dict)
+    #: CPU seconds the worker processes spent, by phase: "fitting <method>" (summed over tasks
+    #: and splits) and "scoring"; what a run costs whatever else the machine was doing.
+    cpu_s: dict[str, float] = field(default_factory=dict)
 
 
 #: Fitted trackers of one task: method -> input key -> tracker.
@@ -119,10 +123,12 @@ def run_benchmark(config: BenchConfig, progress: bool = True) -> BenchResult:
     conditions = input_conditions(config, folder, trials, notes)
     splits = {seed: split_tasks(trials, config.split, seed) for seed in range(config.split_seeds)}
     notes += [f"{name}: {len(s.train)} train, {len(s.validation)} val, {len(s.test)} test" for name, s in splits[0].items()]
+    cpu_s: dict[str, float] = {}
     with Progress(Console(stderr=True), enabled=progress) as shown:
-        trackers = fit_trackers(config, splits, conditions, shown, notes)
-        outputs = _run_parallel(list(_jobs(splits, trackers, conditions)), config.n_jobs, shown)
+        trackers = fit_trackers(config, splits, conditions, shown, notes, cpu_s)
+        outputs = _run_parallel(list(_jobs(splits, trackers, conditions)), config.n_jobs, shown, cpu_s)
     result = _collect(outputs, config.methods, notes)
+    result.cpu_s = {phase: round(seconds, 1) for phase, seconds in cpu_s.items()}
     result.fitted = {
         (seed, name): _any_tracker(by_method).fitted for seed, by_task in trackers.items() for name, by_method in by_task.items()
     }
@@ -155,6 +161,7 @@ def fit_trackers(
     conditions: Sequence[InputSource] = (),
     progress: Progress | None = None,
     notes: list[str] | None = None,
+    cpu_s: dict[str, float] | None = None,
 ) -> dict[int, dict[str, FittedTrackers]]:
     """Trackers of every configured method for every task and split seed, fitted on the training trials only.
 
@@ -163,7 +170,8 @@ def fit_trackers(
     fitted once per distinct :meth:`~stagetrack.trackers.base.Tracker.input_key` of ``conditions``.
     With ``config.models_dir``, networks are loaded from there, or trained and saved there. The
     fits run in ``config.n_jobs`` processes, one job per :class:`_FitGroup`; ``progress`` shows
-    every training's epochs; ``notes`` gets a line on the networks trained and loaded.
+    every training's epochs; ``notes`` gets a line on the networks trained and loaded, ``cpu_s``
+    the CPU seconds of each method's fits ("fitting <method>").
     """
     progress = progress or Progress(Console(stderr=True), enabled=False)
     groups = sorted(_fit_groups(config, splits, conditions), key=_expected_cost, reverse=True)
@@ -177,10 +185,13 @@ def fit_trackers(
             delayed(_fit_group)(i, config, group, hub.relay(i, f"training {group.label}"))
             for i, group in enumerate(groups)
         )
-        for i, fitted, did_train in Parallel(n_jobs=config.n_jobs, return_as="generator_unordered")(calls):
+        for i, fitted, did_train, seconds in Parallel(n_jobs=config.n_jobs, return_as="generator_unordered")(calls):
             for fit, tracker in zip(groups[i].fits, fitted):
                 trackers[groups[i].split_seed][fit.task].setdefault(fit.method, {})[fit.key] = tracker
             trained += [groups[i].label] if did_train else []
+            if cpu_s is not None:
+                phase = f"fitting {groups[i].method}"
+                cpu_s[phase] = cpu_s.get(phase, 0.0) + seconds
             progress.update(overall, advance=1)
     if notes is not None:
         networks = sum(g.trains_network for g in groups)
@@ -228,8 +239,11 @@ def _expected_cost(group: _FitGroup) -> tuple[bool, int]:
     return group.trains_network, sum(t.n_frames for t in group.train if t.task.name in tasks)
 
 
-def _fit_group(index: int, config: BenchConfig, group: _FitGroup, relay: Relay) -> tuple[int, list[Tracker], bool]:
-    """Fit a group's trackers one after another (in a worker process); also says whether a network was trained."""
+def _fit_group(
+    index: int, config: BenchConfig, group: _FitGroup, relay: Relay
+) -> tuple[int, list[Tracker], bool, float]:
+    """Fit a group's trackers one after another (in a worker process); also whether a network was trained, and the CPU seconds."""
+    started = time.process_time()
     _one_torch_thread()
     steps: list[int] = []
     with _reporting_training(group.trains_network, relay, steps):
@@ -238,7 +252,7 @@ def _fit_group(index: int, config: BenchConfig, group: _FitGroup, relay: Relay) 
                      group.split_seed, fit.source)
             for fit in group.fits
         ]
-    return index, fitted, bool(steps)
+    return index, fitted, bool(steps), time.process_time() - started
 
 
 @contextmanager
@@ -300,20 +314,23 @@ def _jobs(
                     yield _Job(split_seed, trial, fitted, (condition,), split_seed == 0 and i == 0)
 
 
-def _run_parallel(jobs: list[_Job], n_jobs: int, progress: Progress) -> list[tuple]:
+def _run_parallel(jobs: list[_Job], n_jobs: int, progress: Progress, cpu_s: dict[str, float]) -> list[tuple]:
     tasks = (delayed(_score_job)(job) for job in jobs)
     per_condition = Counter(_condition_title(job.conditions[0]) for job in jobs)
     bars = {title: progress.add(f"scoring {title}", total=n, queued=True) for title, n in per_condition.items()}
     outputs = []
-    for title, output in Parallel(n_jobs=n_jobs, return_as="generator_unordered")(tasks):
+    for title, output, seconds in Parallel(n_jobs=n_jobs, return_as="generator_unordered")(tasks):
         outputs.append(output)
+        cpu_s["scoring"] = cpu_s.get("scoring", 0.0) + seconds
         progress.update(bars[title], advance=1)
     return outputs
 
 
-def _score_job(job: _Job) -> tuple[str, tuple[list[dict], dict, dict]]:
-    """A job's condition and its scores: the condition names the progress bar to move."""
-    return _condition_title(job.conditions[0]), _score_trial(job)
+def _score_job(job: _Job) -> tuple[str, tuple[list[dict], dict, dict], float]:
+    """A job's condition, its scores and its CPU seconds: the condition names the progress bar to move."""
+    started = time.process_time()
+    output = _score_trial(job)
+    return _condition_title(job.conditions[0]), output, time.process_time() - started
 
 
 def _condition_title(condition: InputSource) -> str:

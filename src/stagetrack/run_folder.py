@@ -64,7 +64,8 @@ def write_run(result: BenchResult, config: BenchConfig, command: str, started: f
     """Write every output of a run into ``config.out`` and return that folder.
 
     ``started`` (a :func:`time.monotonic` reading) is when the command began; ``config.json`` then
-    records the wall time up to the written folder, the cores and the machine's load at the start.
+    records the wall time up to the written folder, the workers, the machine's load at the start
+    and the CPU seconds of each phase (:attr:`BenchResult.cpu_s`).
     """
     load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     out = config.out
@@ -80,10 +81,11 @@ def write_run(result: BenchResult, config: BenchConfig, command: str, started: f
     table, segments = paper_table(summary), segment_table(summary)
     (out / "table.md").write_text(table + "\n")
     (out / "segments.md").write_text(segments + "\n")
-    figures = _plots(result, summary, config, out)
+    figures, figures_cpu_s = _plots(result, summary, config, out)
     (out / "report.md").write_text(_report(config, command, result.notes, table, segments, figures))
     meta = {"command": command, "config": config.model_dump(mode="json"), "versions": package_versions(),
-            "notes": result.notes, "timing": _timing(started, config, load_at_start)}
+            "notes": result.notes,
+            "timing": _timing(started, config, load_at_start) | {"cpu_s": result.cpu_s | {"figures": figures_cpu_s}}}
     (out / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
     return out
 
@@ -93,8 +95,8 @@ def _timing(started: float | None, config: BenchConfig, load: float | None) -> d
     return {"elapsed_s": elapsed, "workers": config.n_jobs, "cpu_count": os.cpu_count(), "load_average_1min": load}
 
 
-def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> list[str]:
-    """Draw every figure of the run, in parallel (matplotlib takes ~0.4 s a figure)."""
+def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> tuple[list[str], float]:
+    """Draw every figure of the run, in parallel (matplotlib takes ~0.4 s a figure); their names and CPU seconds."""
     jobs: list[tuple[str, object, tuple]] = []
     if config.kind == "noise":
         jobs.append(("f1_vs_noise.png", f1_vs_noise_figure, (summary, config.seeds)))
@@ -115,13 +117,15 @@ def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> list
         predictions = {method_label(m, online[m]): steps for m, steps in e.predictions.items()}
         args = (e.trial.task, e.trial.steps, predictions, e.observations, e.trial.fps, title)
         jobs.append((f"examples/{task}__{condition}.png", example_trial_figure, args))
-    Parallel(n_jobs=config.n_jobs)(delayed(_draw)(figure, args, out / name) for name, figure, args in jobs)
-    return [name for name, _, _ in jobs]
+    seconds = Parallel(n_jobs=config.n_jobs)(delayed(_draw)(figure, args, out / name) for name, figure, args in jobs)
+    return [name for name, _, _ in jobs], round(sum(seconds), 1)
 
 
-def _draw(figure, args: tuple, path: Path) -> Path:
-    """Make a figure and save it (in a worker process)."""
-    return save_figure(figure(*args), path)
+def _draw(figure, args: tuple, path: Path) -> float:
+    """Make a figure and save it (in a worker process); the CPU seconds it took."""
+    started = time.process_time()
+    save_figure(figure(*args), path)
+    return time.process_time() - started
 
 
 def _example_conditions(conditions: set[str]) -> set[str]:
