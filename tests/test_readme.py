@@ -72,19 +72,48 @@ def test_every_table_with_figures_is_generated():
 
 
 def test_results_prose_quotes_only_numbers_of_the_generated_tables():
-    """Outside its tables, the results section cites a number only if a table holds it (or the paper does)."""
+    """Outside its tables, the results section cites a number only if a table holds it, or as the paper's ("paper 83.3 / 82.0")."""
     text = section("Results on the real data")
     tables = "".join(m.group("body") for m in _regions())
     prose = re.sub(r"```.*?```", "", readme_tables.REGION.sub("", text), flags=re.S)
-    cited = re.findall(r"(paper |[\s(])(\d+\.\d+)", prose)
-    assert cited, "the results prose cites no figures at all"
-    unknown = [
-        number for before, number in cited
-        if before != "paper " and not re.search(rf"(?<![\d.]){re.escape(number)}(?!\d)", tables)
-    ]
+    cited = [(m.start(), m.group()) for m in re.finditer(r"(?<![\w.])\d+\.\d+(?![\w.])", prose)]
+    ours = [number for start, number in cited if not re.search(r"paper [\d.\s/%]*$", prose[:start])]
+    assert ours, "the results prose cites none of the tables' figures"
+    unknown = [number for number in ours if not re.search(rf"(?<![\d.]){re.escape(number)}(?!\d)", tables)]
     assert unknown == [], f"numbers in the prose that no generated table holds: {unknown}"
 
 
 def test_readme_tables_can_show_a_kept_run():
     run = next(m.group("spec") for m in _regions() if m.group("spec").startswith("paper "))
     assert readme_tables.render(run, ROOT).startswith("```bash\nstagetrack ")
+
+
+def test_keep_copies_only_the_small_files_and_check_finds_a_stale_region(tmp_path, per_trial_run):
+    kept = readme_tables.keep(per_trial_run, "tiny", tmp_path)
+    assert sorted(p.name for p in kept.iterdir()) == sorted(readme_tables.KEPT)
+    readme = tmp_path / "README.md"
+    readme.write_text("Intro.\n\n<!-- generated: paper docs/runs/tiny -->\nstale\n<!-- end generated -->\n\nEnd.\n")
+    assert readme_tables.main(["check", str(readme)]) == 1
+    assert readme_tables.main(["update", str(readme)]) == 0
+    text = readme.read_text()
+    assert text.startswith("Intro.\n\n<!-- generated: paper docs/runs/tiny -->\n```bash\nstagetrack bench noise")
+    assert "| 0.0 | baseline |" in text and text.endswith("<!-- end generated -->\n\nEnd.\n")
+    assert readme_tables.main(["check", str(readme)]) == 0
+
+
+@pytest.fixture
+def per_trial_run(tmp_path):
+    import json
+
+    from stagetrack.config import load_config
+    from stagetrack.experiments import run_benchmark
+    from stagetrack.reports import summarise
+
+    config = load_config(None, methods=["baseline"], tasks=["lack_side_table"], noise=[0.0], synthetic_trials=3, n_jobs=1)
+    result = run_benchmark(config, progress=False)
+    run = tmp_path / "run"
+    run.mkdir()
+    summarise(result.per_trial).to_csv(run / "results.csv", index=False)
+    result.per_trial.to_csv(run / "per_trial.csv", index=False)  # not kept
+    (run / "config.json").write_text(json.dumps({"command": "stagetrack bench noise --methods baseline"}))
+    return run

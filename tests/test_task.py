@@ -34,6 +34,34 @@ def test_dataset_ids_outside_the_task_map_to_null():
     assert task.action_index(np.array([0, 7, 21, 31, 5, 17])).tolist() == [0, 1, 2, 3, 0, 0]
 
 
+def test_one_class_id_maps_to_an_int_that_a_tracker_takes():
+    from stagetrack.durations import fit_durations
+    from stagetrack.trackers import make_tracker
+    from stagetrack.trial import make_trial
+
+    task = load_task("lack_side_table")  # IKEA ASM ids: 0 NA, 7 flip table, 21 pick up leg, 31 spin leg
+    assert [task.action_index(i) for i in (21, np.int64(31), 7, 99)] == [2, 3, 1, 0]
+    assert type(task.action_index(np.int64(31))) is int
+    ids = np.repeat([0, 21, 31, 21, 31, 21, 31, 21, 31, 7, 0], 30)
+    trial = make_trial(task, "scripted", task.action_index(ids), task.fps)
+    tracker = make_tracker("baseline", fit_durations(task, [trial]))
+    tracker.reset()
+    steps = [tracker.update(task.action_index(class_id)) for class_id in ids]
+    assert steps[-1] == task.n_steps - 1 and np.mean(np.array(steps) == trial.steps) > 0.9
+    # Unmapped, the ids are not action indices of the task: the tracker refuses them.
+    tracker.reset()
+    with pytest.raises(DataError, match="map dataset class ids with Task.action_index"):
+        tracker.update(int(ids[30]))
+
+
+def test_negative_class_ids_are_an_error():
+    task = load_task("lack_side_table")
+    with pytest.raises(DataError, match="class id -1 is negative"):
+        task.action_index(-1)
+    with pytest.raises(DataError, match="class id -3 is negative"):
+        task.action_index(np.array([0, -3, 21]))
+
+
 def test_user_task_from_yaml(tmp_path):
     path = tmp_path / "mine.yaml"
     path.write_text("name: bolt_plate\nfps: 15\nactions: {0: idle, 4: pick bolt, 9: drive bolt}\nsteps: [0, 4, 9, 4, 9, 0]\n")

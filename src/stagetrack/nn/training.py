@@ -54,7 +54,7 @@ def train_network(
         net = RecurrentNet(n_inputs, n_outputs, hidden=hidden, layers=layers, fc=fc)
     generator = torch.Generator().manual_seed(seed)
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
-    _report_steps(optimiser, epochs, -(-len(windows) // batch_size))
+    report_steps(optimiser, epochs, -(-len(windows) // batch_size))
     history = []
     net.train()
     with one_thread():
@@ -74,8 +74,12 @@ def reporting_steps(hook: StepHook) -> Iterator[None]:
         _step_hook.reset(token)
 
 
-def _report_steps(optimiser: torch.optim.Optimizer, epochs: int, steps_per_epoch: int) -> None:
-    """Attach the hook of :func:`reporting_steps`, if one is set, to the optimiser's steps."""
+def report_steps(optimiser: torch.optim.Optimizer, epochs: int, steps_per_epoch: int) -> None:
+    """Attach the hook of :func:`reporting_steps`, if one is set, to the optimiser's steps.
+
+    Every training loop calls this once, after making its optimiser, so that benchmarks can show
+    its progress (epoch and optimiser step) without the loop knowing about progress displays.
+    """
     hook = _step_hook.get()
     if hook is not None:
         steps = count(1)
