@@ -24,9 +24,11 @@ from importlib import metadata
 from pathlib import Path
 
 from joblib import Parallel, delayed
+from rich.console import Console
 
 from stagetrack.config import BenchConfig
 from stagetrack.experiments import BenchResult
+from stagetrack.progress import Progress
 from stagetrack.reports import (
     paper_table,
     paper_table_frame,
@@ -60,8 +62,11 @@ SYNTHETIC_BANNER = (
 )
 
 
-def write_run(result: BenchResult, config: BenchConfig, command: str, started: float | None = None) -> Path:
-    """Write every output of a run into ``config.out`` and return that folder.
+def write_run(
+    result: BenchResult, config: BenchConfig, command: str, started: float | None = None,
+    progress: Progress | None = None,
+) -> Path:
+    """Write every output of a run into ``config.out`` and return that folder; ``progress`` shows the figures drawn.
 
     ``started`` (a :func:`time.monotonic` reading) is when the command began; ``config.json`` then
     records the wall time up to the written folder, the workers, the machine's load at the start
@@ -81,7 +86,7 @@ def write_run(result: BenchResult, config: BenchConfig, command: str, started: f
     table, segments = paper_table(summary), segment_table(summary)
     (out / "table.md").write_text(table + "\n")
     (out / "segments.md").write_text(segments + "\n")
-    figures, figures_cpu_s = _plots(result, summary, config, out)
+    figures, figures_cpu_s = _plots(result, summary, config, out, progress)
     (out / "report.md").write_text(_report(config, command, result.notes, table, segments, figures))
     meta = {"command": command, "config": config.model_dump(mode="json"), "versions": package_versions(),
             "notes": result.notes,
@@ -95,7 +100,9 @@ def _timing(started: float | None, config: BenchConfig, load: float | None) -> d
     return {"elapsed_s": elapsed, "workers": config.n_jobs, "cpu_count": os.cpu_count(), "load_average_1min": load}
 
 
-def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> tuple[list[str], float]:
+def _plots(
+    result: BenchResult, summary, config: BenchConfig, out: Path, progress: Progress | None
+) -> tuple[list[str], float]:
     """Draw every figure of the run, in parallel (matplotlib takes ~0.4 s a figure); their names and CPU seconds."""
     jobs: list[tuple[str, object, tuple]] = []
     if config.kind == "noise":
@@ -117,8 +124,14 @@ def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> tupl
         predictions = {method_label(m, online[m]): steps for m, steps in e.predictions.items()}
         args = (e.trial.task, e.trial.steps, predictions, e.observations, e.trial.fps, title)
         jobs.append((f"examples/{task}__{condition}.png", example_trial_figure, args))
-    seconds = Parallel(n_jobs=config.n_jobs)(delayed(_draw)(figure, args, out / name) for name, figure, args in jobs)
-    return [name for name, _, _ in jobs], round(sum(seconds), 1)
+    progress = progress or Progress(Console(stderr=True), enabled=False)
+    bar = progress.add("drawing figures", total=len(jobs))
+    seconds = 0.0
+    calls = (delayed(_draw)(figure, args, out / name) for name, figure, args in jobs)
+    for spent in Parallel(n_jobs=config.n_jobs, return_as="generator_unordered")(calls):
+        seconds += spent
+        progress.update(bar, advance=1)
+    return [name for name, _, _ in jobs], round(seconds, 1)
 
 
 def _draw(figure, args: tuple, path: Path) -> float:

@@ -32,6 +32,7 @@ bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks in the layout of 
 def _bench(kind: str, config_file: Optional[Path], **options) -> Path:
     from stagetrack.config import load_config
     from stagetrack.experiments import run_benchmark
+    from stagetrack.progress import Progress
     from stagetrack.run_folder import write_run
 
     started = time.monotonic()
@@ -42,7 +43,8 @@ def _bench(kind: str, config_file: Optional[Path], **options) -> Path:
             "the real data): a demo, not a result. Give --data DIR for the real datasets.", highlight=False,
         )
     result = run_benchmark(config)
-    folder = write_run(result, config, command_line(), started)
+    with Progress(console) as progress:
+        folder = write_run(result, config, command_line(), started, progress)
     for note in result.notes:
         console.print(f"  {note}", highlight=False)
     console.print(f"[green]wrote[/green] {folder}", highlight=False)
