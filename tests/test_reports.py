@@ -172,7 +172,7 @@ def test_f1_vs_noise_plot_has_error_bars_and_says_what_each_point_rests_on(per_t
     figure = f1_vs_noise_figure(summary, noise_seeds=2)
     panels = [ax for ax in figure.axes if ax.get_visible()]
     assert len(panels) == len(DATASETS)
-    assert panels[0].get_title() == "HA4M Gear Train\n2 test trials × 2 noise seeds, 2 splits"
+    assert panels[0].get_title() == "HA4M Gear Train\n2 test trials × 2 noise seeds per split, 2 splits"
     # One line per method, with error bars (std over splits); the offline one dashed.
     assert len(panels[0].containers) == len(METHODS) and all(c.has_yerr for c in panels[0].containers)
     styles = {c.get_label(): c.lines[0].get_linestyle() for c in panels[1].containers}

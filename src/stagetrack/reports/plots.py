@@ -81,7 +81,8 @@ def _counts(rows: pd.DataFrame, noise_seeds: int | None) -> str:
     """'3 test trials × 3 noise seeds, 3 splits' for the rows of one task."""
     trials, splits = int(rows["n_trials"].max()), int(rows["n_splits"].max())
     seeds = f" × {noise_seeds} noise seed{'s' * (noise_seeds != 1)}" if noise_seeds else ""
-    return f"{trials} test trial{'s' * (trials != 1)}{seeds}, {splits} split{'s' * (splits != 1)}"
+    per = " per split" if splits > 1 else ""
+    return f"{trials} test trial{'s' * (trials != 1)}{seeds}{per}, {splits} split{'s' * (splits != 1)}"
 
 
 def _error_bars_note(noisy: pd.DataFrame) -> str:
@@ -122,6 +123,8 @@ def confusion_figure(confusions: dict[str, np.ndarray], task: Task, title: str) 
         ax.set_title(method, fontsize=8)
         ax.set(xticks=ticks, yticks=ticks, yticklabels=names)
         ax.tick_params(labelsize=SMALL, length=2)
+        # Two-digit step numbers side by side would run into each other.
+        ax.tick_params(axis="x", labelrotation=90 if task.n_steps > 12 else 0)
     for ax in grid[len(confusions):]:
         ax.set_visible(False)
     for ax in grid.axes_column[0]:
