@@ -122,7 +122,8 @@ def speed(root: Path, args: list[str]) -> str:
         by_input = rows.set_index("input")
         cells = [f"{by_input.at[kind, 'frames_per_s']:,.0f}" for kind in ("hard", "soft")]
         cells += [_share(by_input.at[kind, "check_share"]) for kind in ("hard", "soft")]
-        lines.append(f"| {method} | {' | '.join(cells)} |")
+        online = bool(rows["online"].iloc[0]) if "online" in rows else True
+        lines.append(f"| {method if online else f'{method} (offline, whole trial)'} | {' | '.join(cells)} |")
     return "\n".join(lines) + "\n"
 
 

@@ -10,8 +10,8 @@ frames per second of CPU time.
 What the per-frame input check of ``update`` costs: two copies of each online tracker are timed,
 one as it is and one with the check bypassed (the protocol's ``_observation`` replaced by the
 identity; for the rule trackers, which check inline, ``_observe`` replaced by the same run
-counting without the checks), the two timings interleaved over ``--repeats`` rounds, best of each
-kept; the check's share is ``1 - checked rate / unchecked rate``. Both are copies because a copy
+counting without the checks), both running every trial in turn, in alternating order, over
+``--repeats`` rounds; the check's share is ``1 - unchecked time / checked time``. Both are copies because a copy
 runs up to 1.5x faster than a tracker that was built and fitted in place (Python lays out its
 attributes anew), which would swamp the check. A bypass is used only if it follows a trial exactly as the
 tracker does and no longer rejects an out-of-range action; otherwise the share is reported as
@@ -78,21 +78,24 @@ def long_input(trials: list[Trial], n_frames: int, rng: np.random.Generator) -> 
 
 
 def frames_per_second(tracker: Tracker, trials: list[np.ndarray]) -> float:
-    """How many frames the tracker gets through per second of CPU time, over trials of observations.
+    """How many frames the tracker gets through per second of CPU time, over trials of observations."""
+    return sum(len(o) for o in trials) / sum(cpu_seconds(tracker, o) for o in trials)
 
-    CPU time (``time.process_time``), not wall time, so that other work on a shared machine does
-    not count against the tracker.
+
+def cpu_seconds(tracker: Tracker, observations) -> float:
+    """CPU time (``time.process_time``, so that other work on a shared machine does not count) of one trial.
+
+    Online trackers run ``update`` frame by frame from a reset, offline ones ``predict``.
     """
     start = time.process_time()
-    for observations in trials:
-        if tracker.online:
-            tracker.reset()
-            update = tracker.update
-            for observation in observations:
-                update(observation)
-        else:
-            tracker.predict(np.asarray(observations))
-    return sum(len(o) for o in trials) / (time.process_time() - start)
+    if tracker.online:
+        tracker.reset()
+        update = tracker.update
+        for observation in observations:
+            update(observation)
+    else:
+        tracker.predict(np.asarray(observations))
+    return time.process_time() - start
 
 
 def with_and_without_check(tracker: Tracker, sample: list) -> tuple[Tracker, Tracker] | None:
@@ -145,15 +148,21 @@ def timed(tracker: Tracker, inputs: dict[str, list], repeats: int) -> list[dict]
     rows = []
     for kind, observations in inputs.items():
         pair = with_and_without_check(tracker, observations[0]) if tracker.online else None
-        checked, free = [], []
-        for _ in range(repeats):
-            checked.append(frames_per_second(pair[0] if pair else tracker, observations))
-            if pair is not None:
-                free.append(frames_per_second(pair[1], observations))
-        rate = max(checked)
-        share = 1 - rate / max(free) if free else float("nan")
-        rows.append({"method": tracker.name, "input": kind, "frames_per_s": rate,
-                     "unchecked_frames_per_s": max(free) if free else float("nan"), "check_share": share})
+        if pair is None:
+            rate = max(frames_per_second(tracker, observations) for _ in range(repeats))
+            rows.append({"method": tracker.name, "online": tracker.online, "input": kind, "frames_per_s": rate,
+                         "unchecked_frames_per_s": float("nan"), "check_share": float("nan")})
+            continue
+        spent = [0.0, 0.0]
+        for round_ in range(repeats):
+            for i, trial in enumerate(observations):
+                # Both copies run each trial in turn, in alternating order, so that a change of the
+                # machine's load between two timings falls on both alike.
+                for which in (0, 1) if (i + round_) % 2 == 0 else (1, 0):
+                    spent[which] += cpu_seconds(pair[which], trial)
+        frames = repeats * sum(len(o) for o in observations)
+        rows.append({"method": tracker.name, "online": tracker.online, "input": kind, "frames_per_s": frames / spent[0],
+                     "unchecked_frames_per_s": frames / spent[1], "check_share": 1 - spent[1] / spent[0]})
     return rows
 
 
@@ -162,7 +171,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--methods", nargs="+", default=list(TRACKERS), choices=list(TRACKERS), metavar="METHOD")
     parser.add_argument("--frames", type=int, default=100_000, help="frames of input per run (default 100000)")
     parser.add_argument("--task", default="ha4m_gear_train", help="built-in task name or task file")
-    parser.add_argument("--repeats", type=int, default=3, help="timing rounds, best kept (default 3)")
+    parser.add_argument("--repeats", type=int, default=3, help="timing rounds (default 3)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, help="run folder to write results.csv and config.json to")
     return parser.parse_args(argv)

@@ -109,11 +109,6 @@ class Progress:
             self._bars.remove_task(task_id)
         self._line(f"{task.description}: {status} in {time.monotonic() - (task.started or time.monotonic()):.0f} s")
 
-    def note(self, text: str) -> None:
-        """A line that stays, above the bars in a terminal."""
-        if self.enabled:
-            self.console.print(text, highlight=False)
-
     @contextmanager
     def relays(self) -> Iterator[RelayHub]:
         """A hub whose relays, sent to worker processes, update this display; drained by a thread."""

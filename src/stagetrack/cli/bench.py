@@ -120,13 +120,14 @@ def reproduce(
     methods: MethodsOption = None,
     models: ModelsOption = None,
     jobs: JobsOption = None,
+    config: ConfigOption = None,
 ) -> None:
     """The paper's experiments: the noise benchmark, and the HAR benchmark where recognizer outputs exist."""
     from stagetrack.datasets import open_data
 
     # One models folder for both runs: the networks trained for the noise run serve the HAR run.
     common = dict(data=data, split_seeds=split_seeds, methods=csv_list(methods), n_jobs=jobs, models_dir=models)
-    _bench("noise", None, out=out / ("noise" if data is not None else "synthetic-noise"), **common)
+    _bench("noise", config, out=out / ("noise" if data is not None else "synthetic-noise"), **common)
     if data is None:
         console.print(
             "HAR benchmark: not run, synthetic trials have no recognizer outputs; "
@@ -134,6 +135,6 @@ def reproduce(
             highlight=False,
         )
     elif "stgcn" in open_data(data).recognizer_names():
-        _bench("har", None, out=out / "har-stgcn", predictions="stgcn", **common)
+        _bench("har", config, out=out / "har-stgcn", predictions="stgcn", **common)
     else:
         console.print(f"HAR benchmark: not run, {data} holds no stgcn outputs (predictions/stgcn.json).", highlight=False)
