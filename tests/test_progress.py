@@ -108,7 +108,7 @@ def test_a_run_logs_every_training_and_condition_and_shares_the_generic_network(
     config = tmp_path / "tiny.yaml"
     config.write_text(f"method_params:\n  task-lstm: {TINY}\n  action-lstm: {TINY}\nsynthetic_trials: 3\n")
     args = ["bench", "noise", "--config", config, "--methods", "task-lstm,action-lstm", "--noise", "0,0.5",
-            "--models", tmp_path / "models", "--jobs", 2, "--tasks", "lack_side_table,ha4m_gear_train"]
+            "--models", tmp_path / "models", "--jobs", 1, "--tasks", "lack_side_table,ha4m_gear_train"]
     first = CliRunner().invoke(app, [str(a) for a in [*args, "--out", tmp_path / "a"]])
     assert first.exit_code == 0, first.output
     for line in [

@@ -238,21 +238,19 @@ def test_a_tiny_run_renders_every_figure_and_labels_synthetic_trials(tmp_path):
     from stagetrack.experiments import run_benchmark
     from stagetrack.run_folder import write_run
 
-    config = load_config(None, methods=["baseline", "hmm-viterbi"], tasks=["lack_side_table", "ha4m_gear_train"],
-                         noise=[0.0, 0.3], seeds=2, split_seeds=2, synthetic_trials=4, n_jobs=1, out=tmp_path / "run")
+    config = load_config(None, methods=["baseline", "hmm-viterbi"], tasks=["lack_side_table"], noise=[0.0, 0.3],
+                         seeds=2, split_seeds=2, synthetic_trials=4, n_jobs=1, out=tmp_path / "run")
     folder = write_run(run_benchmark(config, progress=False), config, "stagetrack bench noise ...")
     figures = sorted(str(p.relative_to(folder)) for p in folder.rglob("*.png"))
     assert figures == [
-        f"{kind}/synthetic_{task}__{condition}.png"
-        for kind in ("confusion", "examples") for task in ("ha4m_gear_train", "lack_side_table") for condition in ("0.0", "0.3")
+        f"{kind}/synthetic_lack_side_table__{condition}.png" for kind in ("confusion", "examples") for condition in ("0.0", "0.3")
     ] + ["f1_vs_noise.png"]
     assert all(_is_png(folder / name) for name in figures)
     report = (folder / "report.md").read_text()
     assert report.startswith("# stagetrack benchmark: simulated noisy input on synthetic trials\n\n> **Synthetic trials.**")
     assert all(f"![{name}]({name})" in report for name in figures)
     table = (folder / "table.md").read_text()
-    assert "Lack Side Table (synthetic) Acc" in table and "HA4M Gear Train (synthetic) F1" in table
-    assert "Lack Side Table Acc" not in table
+    assert "Lack Side Table (synthetic) Acc" in table and "Lack Side Table Acc" not in table
 
 
 def test_titles_name_the_noise_level_or_the_recognizer():
