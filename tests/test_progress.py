@@ -103,12 +103,13 @@ def test_training_reports_every_optimiser_step_while_asked(nn_toy):
 
 
 @pytest.mark.nn
-def test_a_run_logs_every_training_and_condition_and_shares_the_generic_network(tmp_path):
+def test_a_run_logs_every_training_and_condition_and_a_rerun_loads_the_saved_networks(tmp_path, monkeypatch):
     pytest.importorskip("torch")
+    monkeypatch.chdir(tmp_path)  # the default models folder, runs/models, is relative to it
     config = tmp_path / "tiny.yaml"
     config.write_text(f"method_params:\n  task-lstm: {TINY}\n  action-lstm: {TINY}\nsynthetic_trials: 3\n")
     args = ["bench", "noise", "--config", config, "--methods", "task-lstm,action-lstm", "--noise", "0,0.5",
-            "--models", tmp_path / "models", "--jobs", 1, "--tasks", "lack_side_table,ha4m_gear_train"]
+            "--jobs", 1, "--tasks", "lack_side_table,ha4m_gear_train"]
     first = CliRunner().invoke(app, [str(a) for a in [*args, "--out", tmp_path / "a"]])
     assert first.exit_code == 0, first.output
     for line in [
@@ -116,11 +117,11 @@ def test_a_run_logs_every_training_and_condition_and_shares_the_generic_network(
         "training task-lstm · HA4M Gear Train (synthetic) · split 0: done in",
         "training action-lstm · 2 tasks · split 0: done in",
         "scoring noise 0.0: done in", "scoring noise 0.5: done in",
-        "networks: 3 trained, 0 loaded",
+        "networks: 3 trained, 0 loaded; saved in runs/models",
     ]:
         assert line in first.output, line
     # The generic network is trained once and saved for each task; a rerun loads all of them.
-    saved = sorted(p.name.split("__")[0] for p in (tmp_path / "models").glob("*.pt"))
+    saved = sorted(p.name.split("__")[0] for p in (tmp_path / "runs" / "models").glob("*.pt"))
     assert saved == ["action-lstm", "action-lstm", "task-lstm", "task-lstm"]
     again = CliRunner().invoke(app, [str(a) for a in [*args, "--out", tmp_path / "b"]])
     assert "networks: 0 trained, 3 loaded" in again.output and "training task-lstm" not in again.output

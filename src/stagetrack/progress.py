@@ -115,7 +115,8 @@ class Progress:
         if not self.enabled:
             yield RelayHub(None)
             return
-        with multiprocessing.Manager() as manager:
+        # A fresh process (spawn, not fork): this one runs display threads that a fork would copy mid-step.
+        with multiprocessing.get_context("spawn").Manager() as manager:
             queue = manager.Queue()
             hub = RelayHub(queue)
             drain = threading.Thread(target=self._drain, args=(queue, hub), daemon=True)
