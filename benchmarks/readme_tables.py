@@ -36,6 +36,7 @@ from pathlib import Path
 import pandas as pd
 
 from stagetrack.reports import paper_table
+from stagetrack.trackers import tracker_class
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 REGION = re.compile(r"(<!-- generated: (?P<spec>.+?) -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
@@ -122,8 +123,8 @@ def speed(root: Path, args: list[str]) -> str:
         by_input = rows.set_index("input")
         cells = [f"{by_input.at[kind, 'frames_per_s']:,.0f}" for kind in ("hard", "soft")]
         cells += [_share(by_input.at[kind, "check_share"]) for kind in ("hard", "soft")]
-        online = bool(rows["online"].iloc[0]) if "online" in rows else True
-        lines.append(f"| {method if online else f'{method} (offline, whole trial)'} | {' | '.join(cells)} |")
+        label = method if tracker_class(method).online else f"{method} (offline, whole trial)"
+        lines.append(f"| {label} | {' | '.join(cells)} |")
     return "\n".join(lines) + "\n"
 
 

@@ -150,7 +150,7 @@ def timed(tracker: Tracker, inputs: dict[str, list], repeats: int) -> list[dict]
         pair = with_and_without_check(tracker, observations[0]) if tracker.online else None
         if pair is None:
             rate = max(frames_per_second(tracker, observations) for _ in range(repeats))
-            rows.append({"method": tracker.name, "online": tracker.online, "input": kind, "frames_per_s": rate,
+            rows.append({"method": tracker.name, "input": kind, "frames_per_s": rate,
                          "unchecked_frames_per_s": float("nan"), "check_share": float("nan")})
             continue
         spent = [0.0, 0.0]
@@ -161,7 +161,7 @@ def timed(tracker: Tracker, inputs: dict[str, list], repeats: int) -> list[dict]
                 for which in (0, 1) if (i + round_) % 2 == 0 else (1, 0):
                     spent[which] += cpu_seconds(pair[which], trial)
         frames = repeats * sum(len(o) for o in observations)
-        rows.append({"method": tracker.name, "online": tracker.online, "input": kind, "frames_per_s": frames / spent[0],
+        rows.append({"method": tracker.name, "input": kind, "frames_per_s": frames / spent[0],
                      "unchecked_frames_per_s": frames / spent[1], "check_share": 1 - spent[1] / spent[0]})
     return rows
 
