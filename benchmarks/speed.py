@@ -1,27 +1,49 @@
 """Frames per second of every registered tracker on one core, with hard and with soft input.
 
-    python benchmarks/speed.py [--methods baseline hmm ...] [--frames 100000] [--task ha4m_gear_train]
+    python benchmarks/speed.py [--methods baseline hmm ...] [--frames 100000] [--task ha4m_gear_train] [--out DIR]
 
 The input is noisy synthetic trials of the task (every step's action for 1-4 s, 10 % of the
 frames replaced by another action), tiled to the requested number of frames. Online trackers are
-timed through their ``update`` loop, offline ones through ``predict``, one trial at a time.
-Prints a Markdown table.
+timed through their ``update`` loop, offline ones through ``predict``, one trial at a time, in
+frames per second of CPU time.
+
+What the per-frame input check of ``update`` costs: two copies of each online tracker are timed,
+one as it is and one with the check bypassed (the protocol's ``_observation`` replaced by the
+identity; for the rule trackers, which check inline, ``_observe`` replaced by the same run
+counting without the checks), both running every trial in turn, in alternating order, over
+``--repeats`` rounds; the check's share is ``1 - unchecked time / checked time``. Both are copies because a copy
+runs up to 1.5x faster than a tracker that was built and fitted in place (Python lays out its
+attributes anew), which would swamp the check. A bypass is used only if it follows a trial exactly as the
+tracker does and no longer rejects an out-of-range action; otherwise the share is reported as
+missing rather than as free.
+
+Prints a Markdown table; ``--out DIR`` also writes ``DIR/results.csv`` and ``DIR/config.json``
+(command, versions, machine load), the run folder that ``benchmarks/readme_tables.py`` reads.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
+import json
+import os
 import shlex
 import sys
 import time
+from pathlib import Path
+from types import MethodType
 
 import numpy as np
+import pandas as pd
 from threadpoolctl import threadpool_limits
 
 from stagetrack.durations import fit_durations
+from stagetrack.errors import DataError
 from stagetrack.observations import add_noise
+from stagetrack.run_folder import package_versions
 from stagetrack.task import Task, load_task
 from stagetrack.trackers import TRACKERS, Tracker, make_tracker
+from stagetrack.trackers.baseline import CONFIRMING_FRAMES, _RuleTracker
 from stagetrack.trial import Trial, make_trial
 
 NOISE_LEVEL = 0.1
@@ -56,17 +78,92 @@ def long_input(trials: list[Trial], n_frames: int, rng: np.random.Generator) -> 
 
 
 def frames_per_second(tracker: Tracker, trials: list[np.ndarray]) -> float:
-    """How many frames the tracker gets through per second, over trials of observations."""
-    start = time.perf_counter()
-    for observations in trials:
-        if tracker.online:
-            tracker.reset()
-            update = tracker.update
-            for observation in observations:
-                update(observation)
-        else:
-            tracker.predict(np.asarray(observations))
-    return sum(len(o) for o in trials) / (time.perf_counter() - start)
+    """How many frames the tracker gets through per second of CPU time, over trials of observations."""
+    return sum(len(o) for o in trials) / sum(cpu_seconds(tracker, o) for o in trials)
+
+
+def cpu_seconds(tracker: Tracker, observations) -> float:
+    """CPU time (``time.process_time``, so that other work on a shared machine does not count) of one trial.
+
+    Online trackers run ``update`` frame by frame from a reset, offline ones ``predict``.
+    """
+    start = time.process_time()
+    if tracker.online:
+        tracker.reset()
+        update = tracker.update
+        for observation in observations:
+            update(observation)
+    else:
+        tracker.predict(np.asarray(observations))
+    return time.process_time() - start
+
+
+def with_and_without_check(tracker: Tracker, sample: list) -> tuple[Tracker, Tracker] | None:
+    """Two copies of an online tracker, alike but for the per-frame input check: kept, and bypassed.
+
+    Both copies have the checking method set on the instance (the class's own, or the bypass), so
+    that they differ in nothing else. The bypass counts only if it follows ``sample`` (valid
+    observations of one trial) exactly as the tracker does and no longer rejects an out-of-range
+    action; otherwise None.
+    """
+    name, bypass = ("_observe", _count_run) if isinstance(tracker, _RuleTracker) else ("_observation", _identity)
+    checked, free = copy.deepcopy(tracker), copy.deepcopy(tracker)
+    setattr(checked, name, MethodType(getattr(type(tracker), name), checked))
+    setattr(free, name, MethodType(bypass, free))
+    if _steps(free, sample) != _steps(tracker, sample):
+        return None
+    free.reset()
+    try:
+        free.update(free.task.n_actions)  # out of range: only a check would call this a DataError
+    except DataError:
+        return None
+    except Exception:  # noqa: BLE001 - unchecked, the tracker fails however its arithmetic fails
+        pass
+    return checked, free
+
+
+def _identity(tracker: Tracker, observation, nan_check: bool = True):
+    """The protocol's ``_observation`` without its checks."""
+    return observation
+
+
+def _count_run(tracker: _RuleTracker, observation) -> int:
+    """The rule trackers' ``_observe`` without its checks: the action, and the run of equal frames."""
+    action = observation if type(observation) is int else int(observation.argmax())
+    if action == tracker.last_action_:
+        tracker.run_length_ = min(tracker.run_length_ + 1, CONFIRMING_FRAMES)
+    else:
+        tracker.last_action_ = action
+        tracker.run_length_ = 1
+    return action
+
+
+def _steps(tracker: Tracker, observations: list) -> list[int]:
+    tracker.reset()
+    return [tracker.update(o) for o in observations]
+
+
+def timed(tracker: Tracker, inputs: dict[str, list], repeats: int) -> list[dict]:
+    """Frames per second per input kind, and the input check's share of an update where it can be bypassed."""
+    rows = []
+    for kind, observations in inputs.items():
+        pair = with_and_without_check(tracker, observations[0]) if tracker.online else None
+        if pair is None:
+            rate = max(frames_per_second(tracker, observations) for _ in range(repeats))
+            rows.append({"method": tracker.name, "input": kind, "frames_per_s": rate,
+                         "unchecked_frames_per_s": float("nan"), "check_share": float("nan")})
+            continue
+        spent = [0.0, 0.0]
+        for round_ in range(repeats):
+            for i, trial in enumerate(observations):
+                # Both copies run each trial in turn, in alternating order, so that a change of the
+                # machine's load between two timings falls on both alike.
+                for which in (0, 1) if (i + round_) % 2 == 0 else (1, 0):
+                    spent[which] += cpu_seconds(pair[which], trial)
+        frames = repeats * sum(len(o) for o in observations)
+        rows.append({"method": tracker.name, "input": kind, "frames_per_s": frames / spent[0],
+                     "unchecked_frames_per_s": frames / spent[1], "check_share": 1 - spent[1] / spent[0]})
+    return rows
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -74,13 +171,16 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--methods", nargs="+", default=list(TRACKERS), choices=list(TRACKERS), metavar="METHOD")
     parser.add_argument("--frames", type=int, default=100_000, help="frames of input per run (default 100000)")
     parser.add_argument("--task", default="ha4m_gear_train", help="built-in task name or task file")
+    parser.add_argument("--repeats", type=int, default=3, help="timing rounds (default 3)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, help="run folder to write results.csv and config.json to")
     return parser.parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> None:
     """Time every requested method and print the table, the notes and the command line."""
     args = parse_args(argv)
+    load = os.getloadavg()[0]
     rng = np.random.default_rng(args.seed)
     task = load_task(args.task)
     trials = [walk_trial(task, f"speed-{i}", rng) for i in range(N_TRAINING_TRIALS)]
@@ -97,15 +197,25 @@ def main(argv: list[str] | None = None) -> None:
         with threadpool_limits(1):
             if "torch" in sys.modules:
                 sys.modules["torch"].set_num_threads(1)
-            rows += [(method, kind, frames_per_second(tracker, obs)) for kind, obs in inputs.items()]
+            rows += timed(tracker, inputs, args.repeats)
 
+    # As it is rerun from the repository root, wherever this copy of the script lies.
+    command = shlex.join(["python", f"benchmarks/{Path(__file__).name}", *sys.argv[1:]])
     print(f"{task.name}: {args.frames} frames, {task.n_steps} steps, {task.n_actions} actions, one thread\n")
-    print("| method | input | frames/s |\n| --- | --- | ---: |")
-    for method, kind, rate in rows:
-        print(f"| {method} | {kind} | {rate:,.0f} |")
+    print("| method | input | frames/s | input check |\n| --- | --- | ---: | ---: |")
+    for row in rows:
+        share = "–" if row["check_share"] != row["check_share"] else f"{100 * row['check_share']:.1f} %"
+        print(f"| {row['method']} | {row['input']} | {row['frames_per_s']:,.0f} | {share} |")
     for note in notes:
         print(f"\n- {note}")
-    print(f"\ncommand: {shlex.join(['python', *sys.argv])}")
+    print(f"\ncommand: {command}")
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        pd.DataFrame(rows).to_csv(args.out / "results.csv", index=False)
+        meta = {"command": command, "task": task.name, "frames": args.frames, "repeats": args.repeats,
+                "notes": notes, "versions": package_versions(), "cpu_count": os.cpu_count(),
+                "load_average_1min": load}
+        (args.out / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -1,26 +1,119 @@
-"""The README's promises: its Python example runs, and its quick start names the Makefile targets."""
+"""The README's promises: its Python example runs anywhere, its quick start names the Makefile
+targets, and every table and figure it quotes is what benchmarks/readme_tables.py writes from the
+run folders kept in docs/runs/."""
 
+import importlib.util
 import re
 from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+SPEC = importlib.util.spec_from_file_location("readme_tables", ROOT / "benchmarks" / "readme_tables.py")
+readme_tables = importlib.util.module_from_spec(SPEC)
+SPEC.loader.exec_module(readme_tables)
 
 
-@pytest.mark.realdata
-def test_python_example_runs(shared_data, monkeypatch, capsys):
+def section(title: str) -> str:
+    return re.search(rf"\n## {re.escape(title)}\n(.*?)(?=\n## |\Z)", README.read_text(), re.S).group(1)
+
+
+def test_python_example_runs_from_any_folder(tmp_path, monkeypatch, capsys):
     example = re.search(r"```python\n(.*?)```", README.read_text(), re.S).group(1)
-    monkeypatch.chdir(README.parent)  # the example reads ../shared/data from the repository root
+    monkeypatch.chdir(tmp_path)
     exec(compile(example, "README.md", "exec"), {})
-    assert re.match(r"\d+: ", capsys.readouterr().out)
+    assert re.fullmatch(r"\d+: .+\n", capsys.readouterr().out)
+
+
+def test_python_example_maps_class_ids_to_action_indices():
+    example = re.search(r"```python\n(.*?)```", README.read_text(), re.S).group(1)
+    assert "action_index(" in example and "update(" in example
 
 
 def test_quick_start_is_two_make_targets_that_exist():
-    text = README.read_text()
-    quick = re.search(r"## Quick start.*?```bash\n(.*?)```", text, re.S).group(1)
+    quick = re.search(r"```bash\n(.*?)```", section("Quick start"), re.S).group(1)
     commands = [line.split("#")[0].strip() for line in quick.splitlines() if line.strip()]
     assert commands == ["make reproduce", "make test"]
-    makefile = (README.parent / "Makefile").read_text()
+    makefile = (ROOT / "Makefile").read_text()
     assert "\nreproduce: setup" in makefile and "\ntest: setup" in makefile
-    assert "make test" in (README.parent / ".ci" / "run").read_text()
+    assert "make test" in (ROOT / ".ci" / "run").read_text()
+
+
+def _regions():
+    return readme_tables.regions(README.read_text())
+
+
+def _needs_data(spec: str) -> bool:
+    return spec.startswith("inspect ")
+
+
+@pytest.mark.parametrize("spec", [m.group("spec") for m in _regions()])
+def test_every_generated_region_equals_what_its_runs_give(spec, request):
+    if _needs_data(spec):
+        request.getfixturevalue("shared_data")
+    body = next(m.group("body") for m in _regions() if m.group("spec") == spec)
+    assert body == readme_tables.render(spec, ROOT), f"rerun: python benchmarks/readme_tables.py update ({spec})"
+
+
+def test_kept_runs_are_small_and_every_one_is_quoted():
+    quoted = {part for m in _regions() for part in m.group("spec").split() if part.startswith("docs/runs/")}
+    kept = {str(p.relative_to(ROOT)) for p in (ROOT / "docs" / "runs").iterdir() if p.is_dir()}
+    assert kept == quoted
+    for run in kept:
+        assert sorted(p.name for p in (ROOT / run).iterdir()) == sorted(readme_tables.KEPT), run
+
+
+def test_every_table_with_figures_is_generated():
+    text = README.read_text()
+    outside = readme_tables.REGION.sub("", text).splitlines()
+    numeric = [line for line in outside if re.fullmatch(r"\|(\s*:?-+:?\s*\|)+", line) and "-:" in line]
+    assert numeric == [], "a table with right-aligned (numeric) columns is written by hand"
+
+
+def test_results_prose_quotes_only_numbers_of_the_generated_tables():
+    """Outside its tables, the results section cites a number only if a table holds it, or as the paper's ("paper 83.3 / 82.0")."""
+    text = section("Results on the real data")
+    tables = "".join(m.group("body") for m in _regions())
+    prose = re.sub(r"```.*?```", "", readme_tables.REGION.sub("", text), flags=re.S)
+    cited = [(m.start(), m.group()) for m in re.finditer(r"(?<![\w.])\d+\.\d+(?![\w.])", prose)]
+    ours = [number for start, number in cited if not re.search(r"paper [\d.\s/%]*$", prose[:start])]
+    assert ours, "the results prose cites none of the tables' figures"
+    unknown = [number for number in ours if not re.search(rf"(?<![\d.]){re.escape(number)}(?!\d)", tables)]
+    assert unknown == [], f"numbers in the prose that no generated table holds: {unknown}"
+
+
+def test_readme_tables_can_show_a_kept_run():
+    run = next(m.group("spec") for m in _regions() if m.group("spec").startswith("paper "))
+    assert readme_tables.render(run, ROOT).startswith("```bash\nstagetrack ")
+
+
+def test_keep_copies_only_the_small_files_and_check_finds_a_stale_region(tmp_path, per_trial_run):
+    kept = readme_tables.keep(per_trial_run, "tiny", tmp_path)
+    assert sorted(p.name for p in kept.iterdir()) == sorted(readme_tables.KEPT)
+    readme = tmp_path / "README.md"
+    readme.write_text("Intro.\n\n<!-- generated: paper docs/runs/tiny -->\nstale\n<!-- end generated -->\n\nEnd.\n")
+    assert readme_tables.main(["check", str(readme)]) == 1
+    assert readme_tables.main(["update", str(readme)]) == 0
+    text = readme.read_text()
+    assert text.startswith("Intro.\n\n<!-- generated: paper docs/runs/tiny -->\n```bash\nstagetrack bench noise")
+    assert "| 0.0 | baseline |" in text and text.endswith("<!-- end generated -->\n\nEnd.\n")
+    assert readme_tables.main(["check", str(readme)]) == 0
+
+
+@pytest.fixture
+def per_trial_run(tmp_path):
+    import json
+
+    from stagetrack.config import load_config
+    from stagetrack.experiments import run_benchmark
+    from stagetrack.reports import summarise
+
+    config = load_config(None, methods=["baseline"], tasks=["lack_side_table"], noise=[0.0], synthetic_trials=3, n_jobs=1)
+    result = run_benchmark(config, progress=False)
+    run = tmp_path / "run"
+    run.mkdir()
+    summarise(result.per_trial).to_csv(run / "results.csv", index=False)
+    result.per_trial.to_csv(run / "per_trial.csv", index=False)  # not kept
+    (run / "config.json").write_text(json.dumps({"command": "stagetrack bench noise --methods baseline"}))
+    return run

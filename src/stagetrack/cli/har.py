@@ -12,7 +12,7 @@ from typing import Annotated, Any, Optional
 
 import typer
 
-from stagetrack.cli.common import DataOption, SplitOption, TasksOption, command_line, console, csv_list, reports_data_errors
+from stagetrack.cli.common import SplitOption, TasksOption, command_line, console, csv_list, reports_data_errors
 
 har_app = typer.Typer(no_args_is_help=True, help="The ST-GCN recognizer: skeletons to per-frame action probabilities.")
 
