@@ -18,9 +18,12 @@ class RecurrentNet(nn.Module):
         self.fc = nn.Linear(hidden, fc)
         self.out = nn.Linear(fc, n_outputs)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Logits at every frame of a batch of sequences ``(batch, frames, n_inputs)``, from a zero state."""
-        h, _ = self.lstm(x)
+    def forward(self, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+        """Logits at every frame of a batch of sequences ``(batch, frames, n_inputs)``.
+
+        ``state`` is the initial ``(h, c)``, each ``(layers, batch, hidden)``; None is a zero state.
+        """
+        h, _ = self.lstm(x, state)
         return self.head(h)
 
     def head(self, h: torch.Tensor) -> torch.Tensor:

@@ -68,5 +68,5 @@ def load_or_fit(
     if path.exists():
         return type(tracker).load(path, tracker.fitted, **tracker.inference_settings())
     tracker.fit(trials, validation=validation, source=source)
-    tracker.save(path, data_dir=data_dir, split_seed=split_seed, split=split)
+    tracker.save(path, data_dir=data_dir, split_seed=split_seed, split=split, input_key=input_key)
     return tracker

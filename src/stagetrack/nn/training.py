@@ -1,9 +1,20 @@
-"""The training loop shared by the neural trackers: Adam on shuffled windows, losses over unmasked frames."""
+"""The training loop shared by the neural trackers: Adam on batches drawn afresh every epoch.
+
+Each epoch's batches come from a function of the epoch number, so that a tracker can redraw its
+simulated noise every epoch. A budget is stated both ways: at least ``epochs`` epochs and at least
+``min_steps`` optimiser steps, whichever ends later, so that a small data set (few batches per
+epoch) is not silently under-trained. With a ``validate`` function the loop also scores the
+network every ``eval_every`` epochs, keeps the weights of the best score (early stopping), and
+stops after ``patience`` evaluations without improvement.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+import copy
+import math
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 
 import torch
 import torch.nn.functional as F
@@ -12,6 +23,33 @@ from stagetrack.nn.networks import RecurrentNet
 from stagetrack.nn.windows import Windows
 
 Loss = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+#: ``(inputs, targets, mask)`` of one optimiser step.
+Batch = tuple[torch.Tensor, torch.Tensor, torch.Tensor]
+#: The batches of an epoch, given the epoch number (from 0).
+EpochBatches = Callable[[int], Iterable[Batch]]
+#: Windows drawn afresh every epoch, given the epoch number and the network as it is then.
+EpochWindows = Callable[[int, RecurrentNet], Windows]
+
+
+@dataclass
+class Training:
+    """A trained network and how it was trained.
+
+    ``history`` is the mean training loss per epoch; ``steps`` counts optimiser steps. With early
+    stopping, ``best_epoch`` is the epoch (from 1) whose weights were kept and ``scores`` the
+    validation score of each evaluation, as ``(epoch, score)``.
+    """
+
+    net: RecurrentNet
+    history: list[float]
+    steps: int
+    best_epoch: int | None = None
+    scores: list[tuple[int, float]] = field(default_factory=list)
+
+    @property
+    def epochs(self) -> int:
+        """Epochs run."""
+        return len(self.history)
 
 
 def masked_cross_entropy(logits: torch.Tensor, targets: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -24,8 +62,27 @@ def masked_binary_cross_entropy(logits: torch.Tensor, targets: torch.Tensor, mas
     return F.binary_cross_entropy_with_logits(logits[mask], targets[mask])
 
 
+def new_network(n_inputs: int, n_outputs: int, *, hidden: int, layers: int, fc: int, seed: int) -> RecurrentNet:
+    """A network with initial weights from ``seed`` alone; torch's global random state is left as it was."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return RecurrentNet(n_inputs, n_outputs, hidden=hidden, layers=layers, fc=fc)
+
+
+def window_batches(windows: Windows | EpochWindows, net: RecurrentNet, batch_size: int, seed: int) -> EpochBatches:
+    """Every epoch, the windows (or ``windows(epoch, net)``, drawn afresh) in a random order, ``batch_size`` at a time."""
+    generator = torch.Generator().manual_seed(seed)
+
+    def batches(epoch: int) -> Iterator[Batch]:
+        drawn = windows(epoch, net) if callable(windows) else windows
+        for index in torch.randperm(len(drawn), generator=generator).split(batch_size):
+            yield drawn.batch(index)
+
+    return batches
+
+
 def train_network(
-    windows: Windows,
+    windows: Windows | EpochWindows,
     loss: Loss,
     *,
     n_inputs: int,
@@ -37,24 +94,88 @@ def train_network(
     batch_size: int,
     lr: float,
     seed: int,
-) -> tuple[RecurrentNet, list[float]]:
-    """A new network trained with Adam on the windows, and its mean training loss per epoch.
+    min_steps: int = 0,
+) -> Training:
+    """A new network trained with Adam on shuffled windows, for ``epochs`` epochs and at least ``min_steps`` steps.
 
-    The initial weights and the order of the batches come from ``seed`` alone; torch's global
-    random state is left as it was. Training runs on one thread (see :func:`one_thread`).
+    ``windows`` may be a function of the epoch and of the network being trained that draws them
+    afresh (new noise, states or inputs that the network itself produces). The initial weights and
+    the order of the batches come from ``seed`` alone.
     """
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
-        net = RecurrentNet(n_inputs, n_outputs, hidden=hidden, layers=layers, fc=fc)
-    generator = torch.Generator().manual_seed(seed)
+    net = new_network(n_inputs, n_outputs, hidden=hidden, layers=layers, fc=fc, seed=seed)
+    return fit(net, window_batches(windows, net, batch_size, seed), loss, lr=lr, epochs=epochs, min_steps=min_steps)
+
+
+def fit(
+    net: RecurrentNet,
+    batches: EpochBatches,
+    loss: Loss,
+    *,
+    lr: float,
+    epochs: int,
+    min_steps: int = 0,
+    max_epochs: int | None = None,
+    validate: Callable[[RecurrentNet], float] | None = None,
+    eval_every: int = 1,
+    patience: int | None = None,
+    clip: float | None = None,
+    anneal: bool = False,
+) -> Training:
+    """Train ``net`` with Adam until ``epochs`` epochs and ``min_steps`` steps are done, or early stopping ends it.
+
+    ``max_epochs`` caps the epochs that ``min_steps`` may add. With ``validate`` (higher is better),
+    the network is scored every ``eval_every`` epochs and the best weights are kept; ``patience``
+    evaluations without improvement end the training. ``clip`` bounds the gradient norm. With
+    ``anneal``, the learning rate falls from ``lr`` to 0 along a half cosine over ``max_epochs``
+    epochs. Training runs on one thread (see :func:`one_thread`).
+    """
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
-    history = []
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, max_epochs or epochs) if anneal else None
+    training = Training(net, [], 0)
+    best, best_score, waited = None, -math.inf, 0
     net.train()
     with one_thread():
-        for _ in range(epochs):
-            history.append(_epoch(net, windows, loss, optimiser, batch_size, generator))
+        while len(training.history) < epochs or training.steps < min_steps:
+            if max_epochs is not None and len(training.history) >= max_epochs:
+                break
+            total, frames = 0.0, 0
+            for x, y, mask in batches(len(training.history)):
+                # Inputs with an initial state come as (x, (h, c)).
+                value = loss(net(*x) if isinstance(x, tuple) else net(x), y, mask)
+                optimiser.zero_grad()
+                value.backward()
+                if clip is not None:
+                    torch.nn.utils.clip_grad_norm_(net.parameters(), clip)
+                optimiser.step()
+                training.steps += 1
+                n = int(mask.sum())
+                total += value.item() * n
+                frames += n
+            training.history.append(total / frames)
+            if schedule is not None:
+                schedule.step()
+            epoch = len(training.history)
+            if validate is not None and epoch % eval_every == 0:
+                score = _score(net, validate)
+                training.scores.append((epoch, score))
+                if score > best_score:
+                    best, best_score, waited, training.best_epoch = copy.deepcopy(net.state_dict()), score, 0, epoch
+                else:
+                    waited += 1
+                    if patience is not None and waited >= patience:
+                        break
+    if best is not None:
+        net.load_state_dict(best)
     net.eval()
-    return net, history
+    return training
+
+
+def _score(net: RecurrentNet, validate: Callable[[RecurrentNet], float]) -> float:
+    net.eval()
+    with torch.inference_mode():
+        score = float(validate(net))
+    net.train()
+    return score
 
 
 @contextmanager
@@ -71,25 +192,3 @@ def one_thread() -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(threads)
-
-
-def _epoch(
-    net: RecurrentNet,
-    windows: Windows,
-    loss: Loss,
-    optimiser: torch.optim.Optimizer,
-    batch_size: int,
-    generator: torch.Generator,
-) -> float:
-    """One pass over the windows in a random order; the mean loss per frame."""
-    total, frames = 0.0, 0
-    for index in torch.randperm(len(windows), generator=generator).split(batch_size):
-        x, y, mask = windows.batch(index)
-        value = loss(net(x), y, mask)
-        optimiser.zero_grad()
-        value.backward()
-        optimiser.step()
-        n = int(mask.sum())
-        total += value.item() * n
-        frames += n
-    return total / frames

@@ -16,6 +16,7 @@ TRACKERS: dict[str, str] = {
     "hmm-viterbi": "stagetrack.trackers.hmm:HMMViterbi",
     "task-lstm": "stagetrack.trackers.task_lstm:TaskLSTM",
     "action-lstm": "stagetrack.trackers.action_lstm:ActionLSTM",
+    "trial-lstm": "stagetrack.trackers.trial_lstm:TrialLSTM",
 }
 
 

@@ -9,11 +9,11 @@ import torch
 
 from stagetrack.durations import FittedTask, fit_durations
 from stagetrack.nn.networks import RecurrentNet
-from stagetrack.trackers.neural import NeuralTracker
-from stagetrack.nn.training import masked_binary_cross_entropy
-from stagetrack.nn.windows import Series, Windows, window_frames
-from stagetrack.observations import add_noise
+from stagetrack.nn.training import Training, masked_binary_cross_entropy
+from stagetrack.nn.windows import Series
+from stagetrack.observations import InputSource, add_noise
 from stagetrack.splits import trials_by_task
+from stagetrack.trackers.neural import WindowedTracker
 from stagetrack.trial import Trial
 
 #: Inputs per step instance: action observed, log1p mean and std duration, previous instance's
@@ -28,7 +28,7 @@ THRESHOLD = 0.5
 _TRAINED: dict[tuple, tuple[dict[str, torch.Tensor], list[float]]] = {}
 
 
-class ActionLSTM(NeuralTracker):
+class ActionLSTM(WindowedTracker):
     """One generic network, instantiated for every step of the task and chained along the sequence.
 
     Instance ``i`` (step ``i`` of the task, the null steps at both ends included) sees at each
@@ -42,27 +42,33 @@ class ActionLSTM(NeuralTracker):
     **One-frame lag.** The paper chains the instances within a frame: instance ``i`` reads what
     instance ``i - 1`` outputs at the same frame, which takes ``S`` sequential network calls per
     frame. Here instance ``i`` reads instance ``i - 1``'s outputs of the *previous* frame, so all
-    ``S`` instances run as one batch of ``S`` in a single LSTM step per frame. Training matches:
-    the previous-instance inputs are the ground-truth targets of instance ``i - 1`` one frame
-    earlier (teacher forcing). Before the first frame the trial is taken to be in step 0.
+    ``S`` instances run as one batch of ``S`` in a single LSTM step per frame. Before the first
+    frame the trial is taken to be in step 0.
+
+    **No copy in training.** Training feeds instance ``i`` the ground truth of instance ``i - 1``
+    at the previous frame (teacher forcing), but shown early: its completion moves forward by a
+    random lead of up to ``lead_s`` seconds, drawn per instance, trial and epoch. Fed the exact
+    ground truth, the input "instance ``i - 1`` completed at the previous frame" *is* instance
+    ``i``'s own "started" target one frame earlier, a copy that the network learns instead of its
+    action, and at inference a chain that copies advances on its predecessor alone. With the lead,
+    the start of step ``i`` must be found in its own action, and a predecessor that completes too
+    early (as predictions at inference may) does not start the step.
 
     Read-out (paper): threshold both outputs at 0.5; the current step is the last instance
     started but not completed, else the one after the last completed (clipped to the last step).
-    Prefer the stream inference: a 5 s window cannot hold which instances have completed, and in
-    window mode the chain runs ahead to the end within a few windows.
+    Prefer the stream inference: a 5 s window cannot hold which instances have completed.
 
     Training (paper): every instance of every training trial of every task given to :meth:`fit`,
     each with the durations of its own task fitted on the given trials of that task; ideal input
-    with a fraction ``noise`` of frames replaced (drawn once per fit); ``window_s`` windows every
-    ``stride_s``; binary cross-entropy; Adam. The trained network is memoised in the process on
-    (training trials, training parameters). At inference the durations come from ``fitted``.
-
-    Learned attributes: ``model_``, ``history_`` (training loss per epoch), ``train_names_``,
-    ``validation_`` (frame accuracy on validation trials of this task, if given).
+    with a fraction ``noise`` of frames replaced (redrawn every epoch); ``window_s`` windows every
+    ``stride_s`` (or carried chunks, see :class:`~stagetrack.trackers.neural.WindowedTracker`);
+    binary cross-entropy; Adam; ``epochs`` epochs and at least ``min_steps`` steps.
+    The trained network is memoised in the process on (training trials, training parameters). At
+    inference the durations come from ``fitted``.
     """
 
     name = "action-lstm"
-    state_fields = (*NeuralTracker.state_fields, "previous")
+    state_fields = (*WindowedTracker.state_fields, "previous")
 
     def __init__(
         self,
@@ -72,8 +78,11 @@ class ActionLSTM(NeuralTracker):
         fc: int = 50,
         window_s: float = 5.0,
         stride_s: float = 1.0,
+        window_state: str = "stream",
+        lead_s: float = 1.0,
         noise: float = 0.2,
         epochs: int = 2,
+        min_steps: int = 0,
         batch_size: int = 128,
         lr: float = 1e-4,
         inference: str = "stream",
@@ -86,13 +95,16 @@ class ActionLSTM(NeuralTracker):
             fc=fc,
             window_s=window_s,
             stride_s=stride_s,
+            window_state=window_state,
             noise=noise,
             epochs=epochs,
+            min_steps=min_steps,
             batch_size=batch_size,
             lr=lr,
             inference=inference,
             random_state=random_state,
         )
+        self.lead_s = lead_s
         # Row a: which instances have action a.
         self._observed_by_action = np.eye(self.task.n_actions, dtype=np.float32)[:, self.task.step_actions]
         self._x_view[:, 1:3] = duration_features(fitted)
@@ -131,26 +143,30 @@ class ActionLSTM(NeuralTracker):
     def previous(self, value: list) -> None:
         self._previous = np.asarray(value, dtype=np.float32).reshape(self.n_streams, N_OUTPUTS)
 
-    def _train(self, trials: list[Trial]) -> tuple[RecurrentNet, list[float]]:
+    loss = staticmethod(masked_binary_cross_entropy)
+
+    def _train(self, trials: list[Trial], validation: Sequence[Trial], source: InputSource | None) -> Training:
         key = (tuple((t.task.name, t.name) for t in trials), tuple(sorted(self.training_params().items())))
         if key not in _TRAINED:
-            net, history = self._train_on(self._windows(trials), masked_binary_cross_entropy)
-            _TRAINED[key] = ({k: v.clone() for k, v in net.state_dict().items()}, history)
-        weights, history = _TRAINED[key]
+            training = super()._train(trials, validation, source)
+            _TRAINED[key] = ({k: v.clone() for k, v in training.net.state_dict().items()}, training)
+        weights, training = _TRAINED[key]
         net = RecurrentNet(N_INPUTS, N_OUTPUTS, hidden=self.hidden, layers=self.layers, fc=self.fc)
         net.load_state_dict(weights)
-        return net, list(history)
+        return Training(net, list(training.history), training.steps)
 
-    def _windows(self, trials: list[Trial]) -> Windows:
-        rng = np.random.default_rng(self.random_state)
-        durations = {name: fit_durations(group[0].task, group) for name, group in trials_by_task(trials).items()}
+    def _epoch_series(self, trials: list[Trial], rng: np.random.Generator) -> list[Series]:
+        """Every instance of every trial, with its task's durations fitted on the given trials of that task."""
+        fitted = {name: fit_durations(group[0].task, group) for name, group in trials_by_task(trials).items()}
         series = []
         for trial in trials:
             noisy = add_noise(trial.ideal_actions, trial.task.n_actions, self.noise, rng)
-            inputs, targets = training_sequences(trial, durations[trial.task.name], noisy)
-            window, stride = window_frames(self.window_s, trial.fps), window_frames(self.stride_s, trial.fps)
-            series += [Series(inputs[:, i], targets[:, i], window, stride) for i in range(trial.task.n_steps)]
-        return Windows.cut(series)
+            lead = rng.integers(0, round(self.lead_s * trial.fps) + 1, size=trial.task.n_steps)
+            inputs = instance_inputs(trial, fitted[trial.task.name], noisy, lead)
+            targets = instance_targets(trial.steps, np.arange(trial.task.n_steps))
+            window = self._window_frames(trial)
+            series += [Series(inputs[:, i], targets[:, i], *window) for i in range(trial.task.n_steps)]
+        return series
 
     def _features(self, observation: int | np.ndarray) -> torch.Tensor:
         if isinstance(observation, int):
@@ -187,24 +203,28 @@ def initial_outputs(n_steps: int) -> np.ndarray:
     return instance_targets(np.zeros(1, dtype=np.int64), np.arange(n_steps))[0]
 
 
-def training_sequences(trial: Trial, fitted: FittedTask, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inputs ``(frames, n_steps, 5)`` and targets ``(frames, n_steps, 2)`` of every instance of a trial.
+def instance_inputs(trial: Trial, fitted: FittedTask, observed: np.ndarray, lead: np.ndarray) -> np.ndarray:
+    """Training inputs ``(frames, n_steps, 5)`` of every instance of a trial.
 
-    ``observed`` are the trial's (noisy) action indices. The previous-instance inputs are the
-    ground truth of instance ``i - 1`` one frame earlier; instance -1 is the virtual one, always
-    started and completed.
+    ``observed`` are the trial's (noisy) action indices. The previous-instance inputs of instance
+    ``i`` are the ground truth of instance ``i - 1`` at the previous frame, ``lead[i]`` frames early
+    (before the first frame the trial is in step 0; instance -1 is the virtual one, always started
+    and completed).
     """
-    n_steps = trial.task.n_steps
-    earlier = np.concatenate([[0], trial.steps[:-1]])
-    inputs = np.concatenate(
+    n_steps, n = trial.task.n_steps, trial.n_frames
+    earlier = np.concatenate([np.zeros(1, np.int64), trial.steps[:-1]])
+    frames = np.minimum(np.arange(n)[:, None] + np.asarray(lead)[None, :], n - 1)
+    # The step that instance i is shown as the previous frame's, and whether instance i - 1 had started / completed then.
+    shown, before = earlier[frames], np.arange(-1, n_steps - 1)
+    previous = np.stack([shown >= before, shown > before], axis=-1).astype(np.float32)
+    return np.concatenate(
         [
             (observed[:, None] == trial.task.step_actions[None, :]).astype(np.float32)[..., None],
-            np.broadcast_to(duration_features(fitted), (trial.n_frames, n_steps, 2)),
-            instance_targets(earlier, np.arange(-1, n_steps - 1)),
+            np.broadcast_to(duration_features(fitted), (n, n_steps, 2)),
+            previous,
         ],
         axis=-1,
     )
-    return inputs, instance_targets(trial.steps, np.arange(n_steps))
 
 
 def chain_step(started: np.ndarray, completed: np.ndarray) -> int:

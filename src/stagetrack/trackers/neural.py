@@ -1,9 +1,11 @@
-"""What the two neural trackers share: parameters, fitting, online inference, per-trial state, saving.
+"""What the neural trackers share: parameters, fitting, online inference, per-trial state, saving.
 
-Inference is causal in both modes. ``inference="stream"`` runs the network one frame at a time and
-carries its hidden state over the whole trial. ``inference="window"`` matches the training: at each
-frame it runs the network from a zero state over the last ``window_s`` seconds of inputs (fewer at
-the start of a trial) and takes the last output; it costs one pass over the window per frame.
+:class:`NeuralTracker` runs a :class:`~stagetrack.nn.networks.RecurrentNet` causally, one step at
+a time, with the hidden state carried over the whole trial. :class:`WindowedTracker` adds what the
+paper's two networks share: training on fixed-length windows, and a second causal inference mode,
+``inference="window"``, which at each frame runs the network from a zero state over the last
+``window_s`` seconds of inputs (fewer at the start of a trial) and takes the last output; it costs
+one pass over the window per frame.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import inspect
 import json
 import os
 from abc import abstractmethod
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -24,14 +26,16 @@ from stagetrack.durations import FittedTask
 from stagetrack.errors import DataError
 from stagetrack.nn.networks import FrameRunner, RecurrentNet, state_from_lists, state_to_lists
 from stagetrack.nn.store import sidecar_path
-from stagetrack.nn.training import train_network
-from stagetrack.nn.windows import Windows, window_frames
+from stagetrack.nn.sequences import carried_batches
+from stagetrack.nn.training import Batch, Loss, Training, fit, new_network, window_batches
+from stagetrack.nn.windows import Series, Windows, window_frames
 from stagetrack.observations import InputSource, simulated_input
 from stagetrack.trackers.base import Observation, Tracker
 from stagetrack.trial import Trial
 
 INFERENCE_MODES = ("stream", "window")
-CHECKPOINT_FORMAT = 1
+WINDOW_STATES = ("stream", "zero")
+CHECKPOINT_FORMAT = 2
 
 
 class NeuralTracker(Tracker):
@@ -39,44 +43,25 @@ class NeuralTracker(Tracker):
 
     Subclasses say what the network sees and predicts: ``n_inputs``, ``n_outputs``, ``n_streams``
     (how many sequences run side by side at inference), :meth:`training_trials`, ``_train``,
-    ``_features`` (one frame's network inputs) and ``_step_from`` (the step from its outputs).
+    ``_features`` (one step's network inputs) and ``_step_from`` (the step from its outputs).
+
+    Learned attributes: ``model_`` (the network), ``history_`` (training loss per epoch),
+    ``steps_`` (optimiser steps), ``best_epoch_`` (the epoch kept by early stopping, else None),
+    ``train_names_``, ``validation_`` (what the validation trials said, if any were given).
     """
 
-    state_fields: ClassVar[tuple[str, ...]] = ("lstm_state", "window")
+    state_fields: ClassVar[tuple[str, ...]] = ("lstm_state",)
     #: Parameters that change how a trained network is run but not the training.
-    inference_params: ClassVar[tuple[str, ...]] = ("inference",)
+    inference_params: ClassVar[tuple[str, ...]] = ()
 
-    def __init__(
-        self,
-        fitted: FittedTask,
-        hidden: int = 50,
-        layers: int = 2,
-        fc: int = 50,
-        window_s: float = 5.0,
-        stride_s: float = 1.0,
-        noise: float = 0.2,
-        epochs: int = 15,
-        batch_size: int = 128,
-        lr: float = 1e-3,
-        inference: str = "stream",
-        random_state: int = 0,
-    ) -> None:
-        """The defaults are the paper's settings for the task LSTM; subclasses may change them."""
+    def __init__(self, fitted: FittedTask, hidden: int = 50, layers: int = 2, fc: int = 50, random_state: int = 0) -> None:
+        """The network's size (the paper's: 2 LSTM layers of 50 units, FC 50) and the training seed."""
         super().__init__(fitted)
-        if inference not in INFERENCE_MODES:
-            raise DataError(f"{self.name}: parameter 'inference' is {inference!r}, expected one of {INFERENCE_MODES}")
         self.hidden = hidden
         self.layers = layers
         self.fc = fc
-        self.window_s = window_s
-        self.stride_s = stride_s
-        self.noise = noise
-        self.epochs = epochs
-        self.batch_size = batch_size
-        self.lr = lr
-        self.inference = inference
         self.random_state = random_state
-        # One frame's network inputs, filled in place through a numpy view: no conversion per frame.
+        # One step's network inputs, filled in place through a numpy view: no conversion per frame.
         self._x = torch.zeros(self.n_streams, self.n_inputs)
         self._x_view = self._x.numpy()
 
@@ -105,22 +90,17 @@ class NeuralTracker(Tracker):
         """The parameters that only change how the trained network is run."""
         return {k: getattr(self, k) for k in self.inference_params}
 
-    @property
-    def window_frames(self) -> int:
-        """Frames in the inference window at the task's frame rate."""
-        return window_frames(self.window_s, self.task.fps)
-
     # -- subclass hooks -----------------------------------------------------------------------------
 
     @property
     @abstractmethod
     def n_inputs(self) -> int:
-        """Network inputs per stream and frame."""
+        """Network inputs per stream and step."""
 
     @property
     @abstractmethod
     def n_outputs(self) -> int:
-        """Network outputs per stream and frame."""
+        """Network outputs per stream and step."""
 
     @property
     @abstractmethod
@@ -132,24 +112,8 @@ class NeuralTracker(Tracker):
         """The trials, among those given to :meth:`fit`, that the network learns from."""
 
     @abstractmethod
-    def _train(self, trials: list[Trial]) -> tuple[RecurrentNet, list[float]]:
-        """A network trained on the selected trials, and its loss per epoch."""
-
-    def _train_on(self, windows: Windows, loss: Callable) -> tuple[RecurrentNet, list[float]]:
-        """A network of this tracker's architecture, trained on ``windows`` with its training parameters."""
-        return train_network(
-            windows,
-            loss,
-            n_inputs=self.n_inputs,
-            n_outputs=self.n_outputs,
-            hidden=self.hidden,
-            layers=self.layers,
-            fc=self.fc,
-            epochs=self.epochs,
-            batch_size=self.batch_size,
-            lr=self.lr,
-            seed=self.random_state,
-        )
+    def _train(self, trials: list[Trial], validation: Sequence[Trial], source: InputSource | None) -> Training:
+        """A network trained on the selected trials (validation and source as given to :meth:`fit`)."""
 
     @abstractmethod
     def _features(self, observation: int | np.ndarray) -> torch.Tensor:
@@ -157,76 +121,63 @@ class NeuralTracker(Tracker):
 
     @abstractmethod
     def _step_from(self, logits: torch.Tensor) -> int:
-        """The step from one frame's outputs ``(n_streams, n_outputs)``; may keep feedback for the next frame."""
+        """The step from one step's outputs ``(n_streams, n_outputs)``; may keep feedback for the next one."""
+
+    def _validation(self, trials: Sequence[Trial], source: InputSource | None, training: Training) -> dict[str, Any] | None:
+        """What to record about the validation trials of this task once trained (None: nothing)."""
+        return None
 
     # -- fitting ------------------------------------------------------------------------------------
 
     def fit(
         self, trials: Sequence[Trial], validation: Sequence[Trial] = (), source: InputSource | None = None
     ) -> NeuralTracker:
-        """Train the network; with ``validation`` trials, also measure its frame accuracy on them."""
+        """Train the network on the training trials it uses; ``validation`` and ``source`` as the subclass says."""
         # A fixed order makes the training depend on the set of trials only.
         selected = sorted(self.training_trials(trials), key=lambda t: (t.task.name, t.name))
         if not selected:
             raise DataError(
                 f"{self.name}: none of the {len(trials)} training trials is usable for task {self.task.name!r}"
             )
-        net, history = self._train(selected)
-        self._install(net, history, [t.name for t in selected], None)
-        if validation:
-            self.validation_ = self.validate(validation)
+        own_validation = [t for t in validation if t.task.name == self.task.name]
+        training = self._train(selected, own_validation, source)
+        record = {"history": training.history, "steps": training.steps, "best_epoch": training.best_epoch}
+        self._install(training.net, record, [t.name for t in selected], None)
+        self.validation_ = self._validation(own_validation, source, training) if own_validation else None
         return self
 
-    def validate(self, trials: Sequence[Trial]) -> dict[str, Any] | None:
-        """Mean frame accuracy on the trials of this task, fed simulated input at the training noise level."""
-        own = [t for t in trials if t.task.name == self.task.name]
-        if not own:
-            return None
-        accuracy = [np.mean(self.predict(simulated_input(t, self.noise, self.random_state)) == t.steps) for t in own]
-        return {"frame_accuracy": float(np.mean(accuracy)), "n_trials": len(own), "noise": self.noise}
-
-    def _install(
-        self, net: RecurrentNet, history: list[float], train_names: list[str], validation: dict | None
-    ) -> None:
-        self.model_ = net.eval()
-        self.history_ = history
+    def _install(self, net: RecurrentNet, record: dict, train_names: list[str], validation: dict | None) -> None:
+        self._use(net.eval())
+        self.history_ = list(record["history"])
+        self.steps_ = int(record["steps"])
+        self.best_epoch_ = record["best_epoch"]
         self.train_names_ = train_names
         self.validation_ = validation
+
+    def _use(self, net: RecurrentNet) -> None:
+        """Run ``net`` from now on (its weights as they are now), from a reset."""
+        self.model_ = net
         self._runner = FrameRunner(net)
         self.reset()
 
     # -- online use ---------------------------------------------------------------------------------
 
     def reset(self) -> None:
-        """Start a new trial: zero hidden state, empty window."""
+        """Start a new trial: zero hidden state."""
         if not hasattr(self, "model_"):
             raise DataError(f"{self.name}: the tracker has no network yet; call fit() or load() first")
         self._lstm_state = self._runner.zero_state(self.n_streams)
-        self._window = torch.zeros(self.n_streams, self.window_frames, self.n_inputs)
-        self._n_windowed = 0
 
     def update(self, observation: Observation) -> int:
         """Feed one frame; return the current step."""
+        return self._advance(self._features(self._observation(observation)))
+
+    def _advance(self, x: torch.Tensor) -> int:
+        """Run the network one step on the inputs ``x``, carrying its state; set and return the step."""
         with torch.inference_mode():
-            x = self._features(self._observation(observation))
-            if self.inference == "stream":
-                logits, self._lstm_state = self._runner.step(x, self._lstm_state)
-            else:
-                logits = self._runner.window(self._push(x))
+            logits, self._lstm_state = self._runner.step(x, self._lstm_state)
             self.step_ = self._step_from(logits)
-            return self.step_
-
-    def _push(self, x: torch.Tensor) -> torch.Tensor:
-        """Append one frame to the window, dropping the oldest once it is full; the frames held."""
-        if self._n_windowed < self._window.shape[1]:
-            self._window[:, self._n_windowed] = x
-            self._n_windowed += 1
-        else:
-            self._window[:, :-1] = self._window[:, 1:].clone()
-            self._window[:, -1] = x
-        return self._window[:, : self._n_windowed]
-
-    # Per-trial state as plain nested lists, for get_state/set_state.
+        return self.step_
 
     @property
     def lstm_state(self) -> list:
@@ -237,18 +188,6 @@ class NeuralTracker(Tracker):
     def lstm_state(self, value: list) -> None:
         self._lstm_state = state_from_lists(value)
 
-    @property
-    def window(self) -> list:
-        """The inputs of the frames in the window, ``[stream][frame][input]``."""
-        return self._window[:, : self._n_windowed].tolist()
-
-    @window.setter
-    def window(self, value: list) -> None:
-        frames = torch.tensor(value, dtype=torch.float32).reshape(self.n_streams, -1, self.n_inputs)
-        self._window.zero_()
-        self._n_windowed = frames.shape[1]
-        self._window[:, : self._n_windowed] = frames
-
     # -- saving -------------------------------------------------------------------------------------
 
     def save(
@@ -258,8 +197,13 @@ class NeuralTracker(Tracker):
         data_dir: str | Path | None = None,
         split_seed: int | None = None,
         split: str | None = None,
+        input_key: Any = None,
     ) -> Path:
-        """Write the checkpoint (``.pt``) and its JSON description next to it; returns the checkpoint path."""
+        """Write the checkpoint (``.pt``) and its JSON description next to it; returns the checkpoint path.
+
+        ``data_dir``, ``split_seed``, ``split`` and ``input_key`` (what of the input source the
+        training read) only go into the description.
+        """
         if not hasattr(self, "model_"):
             raise DataError(f"{self.name}: nothing to save; call fit() first")
         path = Path(path)
@@ -273,15 +217,19 @@ class NeuralTracker(Tracker):
             "params": self.get_params(),
             "state_dict": self.model_.state_dict(),
             "history": self.history_,
+            "steps": self.steps_,
+            "best_epoch": self.best_epoch_,
             "train_names": self.train_names_,
             "validation": self.validation_,
         }
-        shared = ("method", "task", "n_steps", "n_actions", "train_names", "params", "history")
+        shared = ("method", "task", "n_steps", "n_actions", "train_names", "params", "steps", "best_epoch", "history")
         description = {key: checkpoint[key] for key in shared} | {
+            "epochs": len(self.history_),
             "checkpoint": path.name,
             "data_dir": None if data_dir is None else str(data_dir),
             "split": split,
             "split_seed": split_seed,
+            "input": None if input_key is None else repr(input_key),
             "random_state": self.random_state,
             "validation": self.validation_,
             "versions": {"stagetrack": stagetrack.__version__, "torch": torch.__version__, "numpy": np.__version__},
@@ -307,12 +255,173 @@ class NeuralTracker(Tracker):
             tracker.n_inputs, tracker.n_outputs, hidden=tracker.hidden, layers=tracker.layers, fc=tracker.fc
         )
         net.load_state_dict(checkpoint["state_dict"])
-        tracker._install(net, checkpoint["history"], checkpoint["train_names"], checkpoint["validation"])
+        tracker._install(net, checkpoint, checkpoint["train_names"], checkpoint["validation"])
         return tracker
 
     @classmethod
     def _check_compatible(cls, checkpoint: dict, fitted: FittedTask, path: Path) -> None:
         """Raise a :class:`DataError` if the saved network cannot serve ``fitted``'s task."""
+
+
+class PerTaskNetwork(NeuralTracker):
+    """A network for one task: one input per action, one logit per step, trained on that task's trials."""
+
+    @property
+    def n_inputs(self) -> int:
+        """One input per action of the task."""
+        return self.task.n_actions
+
+    @property
+    def n_outputs(self) -> int:
+        """One logit per step of the task."""
+        return self.task.n_steps
+
+    @property
+    def n_streams(self) -> int:
+        """One sequence: the trial."""
+        return 1
+
+    def training_trials(self, trials: Sequence[Trial]) -> list[Trial]:
+        """The trials of this tracker's task."""
+        return [t for t in trials if t.task.name == self.task.name]
+
+    @classmethod
+    def _check_compatible(cls, checkpoint: dict, fitted: FittedTask, path: Path) -> None:
+        task = fitted.task
+        for field, expected in (("task", task.name), ("n_steps", task.n_steps), ("n_actions", task.n_actions)):
+            if checkpoint.get(field) != expected:
+                raise DataError(
+                    f"{path}: checkpoint field {field!r} is {checkpoint.get(field)!r}, "
+                    f"expected {expected!r}: a {cls.name} network serves only the task it was trained on"
+                )
+
+
+class WindowedTracker(NeuralTracker):
+    """A network trained on ``window_s`` sequences of the training trials (the paper's two networks).
+
+    ``window_state`` says how a training sequence begins. ``"stream"`` (default): every trial is cut
+    into consecutive ``window_s`` chunks, trained in time order, each starting from the state in
+    which the network left the previous chunk (:func:`~stagetrack.nn.sequences.carried_chunks`):
+    training sees the state that stream inference carries over the whole trial. ``"zero"``: the
+    paper's windows every ``stride_s``, each from a zero state (then stream inference equals window
+    inference, and nothing longer than a window can be learned). The simulated noise of the
+    training input (a fraction ``noise`` of frames replaced by another action) is drawn afresh every
+    epoch. The budget is ``epochs`` epochs and at least ``min_steps`` optimiser steps, so that a
+    small data set (few batches per epoch) is not under-trained. With validation trials, :meth:`fit`
+    records the frame accuracy on them at the training noise level (for information; nothing is
+    chosen on it).
+    """
+
+    state_fields: ClassVar[tuple[str, ...]] = ("lstm_state", "window")
+    inference_params: ClassVar[tuple[str, ...]] = ("inference",)
+    #: The training loss of the network's outputs.
+    loss: ClassVar[Loss]
+
+    def __init__(
+        self,
+        fitted: FittedTask,
+        hidden: int = 50,
+        layers: int = 2,
+        fc: int = 50,
+        window_s: float = 5.0,
+        stride_s: float = 1.0,
+        window_state: str = "stream",
+        noise: float = 0.2,
+        epochs: int = 15,
+        min_steps: int = 0,
+        batch_size: int = 128,
+        lr: float = 1e-3,
+        inference: str = "stream",
+        random_state: int = 0,
+    ) -> None:
+        """The defaults are the paper's settings for the task LSTM; subclasses may change them."""
+        for parameter, value, allowed in (("inference", inference, INFERENCE_MODES), ("window_state", window_state, WINDOW_STATES)):
+            if value not in allowed:
+                raise DataError(f"{self.name}: parameter {parameter!r} is {value!r}, expected one of {allowed}")
+        super().__init__(fitted, hidden=hidden, layers=layers, fc=fc, random_state=random_state)
+        self.window_s = window_s
+        self.stride_s = stride_s
+        self.window_state = window_state
+        self.noise = noise
+        self.epochs = epochs
+        self.min_steps = min_steps
+        self.batch_size = batch_size
+        self.lr = lr
+        self.inference = inference
+
+    @abstractmethod
+    def _epoch_series(self, trials: list[Trial], rng: np.random.Generator) -> list[Series]:
+        """One epoch's training sequences (inputs with noise from ``rng``, targets, window and stride)."""
+
+    def _train(self, trials: list[Trial], validation: Sequence[Trial], source: InputSource | None) -> Training:
+        net = new_network(
+            self.n_inputs, self.n_outputs, hidden=self.hidden, layers=self.layers, fc=self.fc, seed=self.random_state
+        )
+        if self.window_state == "zero":
+            windows = lambda epoch, _: Windows.cut(self._epoch_series(trials, self._noise_rng(epoch)))  # noqa: E731
+            batches = window_batches(windows, net, self.batch_size, self.random_state)
+        else:
+            def batches(epoch: int) -> Iterator[Batch]:
+                rng = self._noise_rng(epoch)
+                return carried_batches(net, self._epoch_series(trials, rng), self.batch_size, rng)
+        return fit(net, batches, type(self).loss, lr=self.lr, epochs=self.epochs, min_steps=self.min_steps)
+
+    @property
+    def window_frames(self) -> int:
+        """Frames in the inference window at the task's frame rate."""
+        return window_frames(self.window_s, self.task.fps)
+
+    def _window_frames(self, trial: Trial) -> tuple[int, int]:
+        """The training windows' length and stride in frames of ``trial``."""
+        return window_frames(self.window_s, trial.fps), window_frames(self.stride_s, trial.fps)
+
+    def _noise_rng(self, epoch: int) -> np.random.Generator:
+        """The generator of the simulated noise of one epoch's training input."""
+        return np.random.default_rng([self.random_state, epoch])
+
+    def _validation(self, trials: Sequence[Trial], source: InputSource | None, training: Training) -> dict[str, Any]:
+        """Mean frame accuracy on the validation trials, fed simulated input at the training noise level."""
+        accuracy = [np.mean(self.predict(simulated_input(t, self.noise, self.random_state)) == t.steps) for t in trials]
+        return {"frame_accuracy": float(np.mean(accuracy)), "n_trials": len(trials), "noise": self.noise}
+
+    # -- online use ---------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Start a new trial: zero hidden state, empty window."""
+        super().reset()
+        self._window = torch.zeros(self.n_streams, self.window_frames, self.n_inputs)
+        self._n_windowed = 0
+
+    def update(self, observation: Observation) -> int:
+        """Feed one frame; return the current step."""
+        if self.inference == "stream":
+            return super().update(observation)
+        with torch.inference_mode():
+            logits = self._runner.window(self._push(self._features(self._observation(observation))))
+            self.step_ = self._step_from(logits)
+            return self.step_
+
+    def _push(self, x: torch.Tensor) -> torch.Tensor:
+        """Append one frame to the window, dropping the oldest once it is full; the frames held."""
+        if self._n_windowed < self._window.shape[1]:
+            self._window[:, self._n_windowed] = x
+            self._n_windowed += 1
+        else:
+            self._window[:, :-1] = self._window[:, 1:].clone()
+            self._window[:, -1] = x
+        return self._window[:, : self._n_windowed]
+
+    @property
+    def window(self) -> list:
+        """The inputs of the frames in the window, ``[stream][frame][input]``."""
+        return self._window[:, : self._n_windowed].tolist()
+
+    @window.setter
+    def window(self, value: list) -> None:
+        frames = torch.tensor(value, dtype=torch.float32).reshape(self.n_streams, -1, self.n_inputs)
+        self._window.zero_()
+        self._n_windowed = frames.shape[1]
+        self._window[:, : self._n_windowed] = frames
 
 
 def _read_checkpoint(path: Path) -> dict:

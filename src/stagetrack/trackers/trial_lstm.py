@@ -1,0 +1,196 @@
+"""A recurrent tracker trained on whole trials: it carries the count of repeated steps over the trial.
+
+Not one of the paper's methods. The paper's task LSTM (:mod:`stagetrack.trackers.task_lstm`) learns
+from 5 s windows, in which the first and the fourth leg of a Lack table look the same; this network
+is trained by backpropagation through whole trials, so its hidden state learns to hold where in the
+task the worker is. To keep whole trials short (a few hundred steps) it runs at a reduced input rate,
+``rate_hz``: every block of ``fps / rate_hz`` frames it is fed the mean of the block's one-hot
+actions (or probability vectors), and its estimate is held until the next block ends (see
+:mod:`stagetrack.nn.sequences`); that is causal, at most a block behind.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Sequence
+from typing import Any, Callable, ClassVar
+
+import numpy as np
+import torch
+
+from stagetrack.durations import FittedTask
+from stagetrack.metrics import macro_f1
+from stagetrack.nn.networks import RecurrentNet
+from stagetrack.nn.sequences import block_frames, block_means, block_targets, frame_estimates, padded_batch
+from stagetrack.nn.training import Training, fit, masked_cross_entropy, new_network
+from stagetrack.observations import InputSource, RecognizerOutputs, SimulatedNoise, add_noise, simulated_input
+from stagetrack.trackers.base import Observation
+from stagetrack.trackers.neural import PerTaskNetwork
+from stagetrack.trial import Trial
+
+#: Noise levels of the simulated input on which validation trials score a network (the benchmark's).
+VALIDATION_NOISE = (0.0, 0.1, 0.2, 0.3, 0.5)
+
+
+class TrialLSTM(PerTaskNetwork):
+    """One network per task over whole trials, at a reduced input rate, with early stopping on validation.
+
+    Network: the paper's size (2 LSTM layers of ``hidden`` units, a ReLU layer of ``fc`` units,
+    logits over the task's steps), fed one block mean per ``1 / rate_hz`` seconds.
+
+    Training: every training trial of the task, whole, ``batch_size`` trials per Adam step,
+    cross-entropy against the step at the last frame of every block, gradient norm clipped at 1.
+    Every epoch each trial's input is drawn afresh: its ideal actions (the action of its
+    ground-truth step) with noise at a level drawn uniformly from ``[0, noise_max]``, or, when the
+    input source is a recognizer that has outputs for the trial, with probability
+    ``recognizer_share`` the recognizer's own outputs of that trial (one-hot top-1 or its
+    probabilities, as the source gives them). The network is scored every ``eval_every`` epochs on
+    the task's validation trials (macro F1 on the recognizer's outputs in a recognizer run, else on
+    simulated input at the levels of :data:`VALIDATION_NOISE`); the best weights are kept, and
+    ``patience`` evaluations without improvement, or ``max_epochs``, end the training. Without
+    validation trials it trains ``max_epochs`` epochs.
+
+    :meth:`input_key`: one network serves every noise level; a recognizer run trains one network
+    per recognizer and kind of output (top-1 or probabilities).
+    """
+
+    name = "trial-lstm"
+    state_fields: ClassVar[tuple[str, ...]] = ("lstm_state", "block_sum", "block_count")
+
+    def __init__(
+        self,
+        fitted: FittedTask,
+        hidden: int = 50,
+        layers: int = 2,
+        fc: int = 50,
+        rate_hz: float = 5.0,
+        noise_max: float = 0.4,
+        recognizer_share: float = 0.5,
+        max_epochs: int = 300,
+        batch_size: int = 2,
+        lr: float = 1e-3,
+        eval_every: int = 5,
+        patience: int = 8,
+        anneal: bool = False,
+        random_state: int = 0,
+    ) -> None:
+        super().__init__(fitted, hidden=hidden, layers=layers, fc=fc, random_state=random_state)
+        self.rate_hz = rate_hz
+        self.noise_max = noise_max
+        self.recognizer_share = recognizer_share
+        self.max_epochs = max_epochs
+        self.batch_size = batch_size
+        self.lr = lr
+        self.eval_every = eval_every
+        self.patience = patience
+        self.anneal = anneal
+        self.block = block_frames(fitted.task.fps, rate_hz)
+
+    @classmethod
+    def input_key(cls, source: InputSource) -> Hashable | None:
+        """None for simulated noise (one network for every level); the recognizer and its kind of output otherwise."""
+        return None if isinstance(source, SimulatedNoise) else source.key
+
+    # -- training -----------------------------------------------------------------------------------
+
+    def _train(self, trials: list[Trial], validation: Sequence[Trial], source: InputSource | None) -> Training:
+        recognizer = source if isinstance(source, RecognizerOutputs) else None
+        identity = np.eye(self.n_inputs, dtype=np.float32)
+        targets = [block_targets(t.steps, self.block) for t in trials]
+        recognized = {i: self._block_inputs(recognizer.observations(t)) for i, t in enumerate(trials)
+                      if recognizer is not None and recognizer.covers(t)}
+
+        def batches(epoch: int):
+            rng = np.random.default_rng([self.random_state, epoch])
+            order = rng.permutation(len(trials))
+            for chunk in np.array_split(order, -(-len(trials) // self.batch_size)):
+                inputs = []
+                for i in chunk:
+                    if i in recognized and rng.random() < self.recognizer_share:
+                        inputs.append(recognized[i])
+                    else:
+                        level = rng.uniform(0.0, self.noise_max)
+                        noisy = add_noise(trials[i].ideal_actions, self.n_inputs, level, rng)
+                        inputs.append(block_means(identity[noisy], self.block))
+                yield padded_batch(inputs, [targets[i] for i in chunk])
+
+        net = new_network(
+            self.n_inputs, self.n_outputs, hidden=self.hidden, layers=self.layers, fc=self.fc, seed=self.random_state
+        )
+        return fit(
+            net, batches, masked_cross_entropy, lr=self.lr, epochs=self.max_epochs, clip=1.0,
+            validate=self._scorer(validation, source) if validation else None,
+            eval_every=self.eval_every, patience=self.patience, max_epochs=self.max_epochs, anneal=self.anneal,
+        )
+
+    def _block_inputs(self, observations: np.ndarray) -> np.ndarray:
+        """The block means of a whole trial's observations (action indices or probability vectors)."""
+        if observations.ndim == 1:
+            observations = np.eye(self.n_inputs, dtype=np.float32)[observations]
+        return block_means(np.asarray(observations, dtype=np.float32), self.block)
+
+    def _validation_cases(self, trials: Sequence[Trial], source: InputSource | None) -> tuple[str, list]:
+        """What the validation trials are scored on, and ``(trial, observations)`` pairs of it.
+
+        A recognizer's outputs where it has some for the validation trials; else simulated input at
+        every level of :data:`VALIDATION_NOISE`.
+        """
+        if isinstance(source, RecognizerOutputs) and any(source.covers(t) for t in trials):
+            return f"recognizer {source.label}", [(t, source.observations(t)) for t in trials if source.covers(t)]
+        cases = [(t, simulated_input(t, level, self.random_state)) for t in trials for level in VALIDATION_NOISE]
+        return "simulated noise at " + ", ".join(map(str, VALIDATION_NOISE)), cases
+
+    def _scorer(self, trials: Sequence[Trial], source: InputSource | None) -> Callable[[RecurrentNet], float]:
+        """Mean macro F1 (percent) of a network on the validation cases, run over whole trials at once."""
+        _, cases = self._validation_cases(trials, source)
+        blocks = [self._block_inputs(observations) for _, observations in cases]
+        inputs = padded_batch(blocks, [np.zeros(len(b), np.int64) for b in blocks])[0]
+
+        def score(net: RecurrentNet) -> float:
+            steps = net(inputs).argmax(-1).numpy()
+            return float(np.mean([
+                macro_f1(t.steps, frame_estimates(steps[j, : len(blocks[j])], t.n_frames, self.block))
+                for j, (t, _) in enumerate(cases)
+            ]))
+
+        return score
+
+    def _validation(self, trials: Sequence[Trial], source: InputSource | None, training: Training) -> dict[str, Any]:
+        """The early-stopping record: what was scored, the best epoch, and the score of every evaluation."""
+        return {
+            "criterion": "mean macro F1 (%)",
+            "input": self._validation_cases(trials, source)[0],
+            "n_trials": len(trials),
+            "best_epoch": training.best_epoch,
+            "best_score": max((s for _, s in training.scores), default=None),
+            "scores": [[e, round(s, 3)] for e, s in training.scores],
+        }
+
+    # -- online use ---------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Start a new trial: zero hidden state, empty block, the trial in step 0."""
+        super().reset()
+        self.block_sum = np.zeros(self.n_inputs)
+        self.block_count = 0
+        self.step_ = 0
+
+    def update(self, observation: Observation) -> int:
+        """Feed one frame; at the end of a block, run the network on the block's mean. Returns the current step."""
+        observation = self._observation(observation)
+        if type(observation) is int:
+            self.block_sum[observation] += 1.0
+        else:
+            self.block_sum += observation
+        self.block_count += 1
+        if self.block_count == self.block:
+            self._advance(self._features(self.block_sum))
+            self.block_sum[:] = 0.0
+            self.block_count = 0
+        return self.step_
+
+    def _features(self, block_sum: np.ndarray) -> torch.Tensor:
+        np.divide(block_sum, self.block, out=self._x_view[0], casting="unsafe")
+        return self._x
+
+    def _step_from(self, logits: torch.Tensor) -> int:
+        return int(logits.argmax())
