@@ -1,12 +1,18 @@
-"""Training time and online speed of the two neural trackers on the real trials.
+"""Training time and online speed of the neural trackers, per task, with their default settings.
 
-    python benchmarks/nn_training.py [--data ../shared/data] [--seed 0] [--stream-frames 20000] [--window-frames 2000]
+    python benchmarks/nn_training.py [--data ../shared/data | --synthetic] [--seed 0]
+                                     [--methods task-lstm,action-lstm,trial-lstm]
+                                     [--stream-frames 20000] [--window-frames 2000]
 
-Trains ``task-lstm`` (one network per task) and ``action-lstm`` (one network for all tasks) with
-the paper's settings on the training part of a seeded 70:10:20 split of every task found in the
-data folder, then times online inference per stream on the test trials (input: their ideal
-actions with 20 % noise), one frame at a time on one thread, in both inference modes. Test frame
-accuracy on that input is shown as a sanity check, not as a result. Prints Markdown tables.
+Fits every method for every task on the training part of a seeded 70:10:20 split (``--data``: the
+real trials of a data folder; ``--synthetic``: the built-in synthetic default that ``stagetrack
+reproduce`` uses, 40 trials per task, labelled synthetic), as a noise benchmark does: the training
+trials of every task, the task's validation trials, simulated input. Reports per network the
+training trials, epochs, optimiser steps, the epoch kept by early stopping and the seconds on one
+thread. ``action-lstm`` is one network for all tasks: trained once, then reused. Then times online
+inference per stream on the test trials (input: their ideal actions with 20 % noise), one frame at
+a time on one thread, in stream mode (and, for the paper's two networks, window mode). Test frame
+accuracy is shown as a sanity check, not as a result. Prints Markdown tables.
 """
 
 from __future__ import annotations
@@ -21,85 +27,100 @@ import numpy as np
 import torch
 
 from stagetrack.datasets import load_dataset
+from stagetrack.datasets.synthetic import synthetic_dataset
 from stagetrack.durations import fit_durations
-from stagetrack.trackers.neural import NeuralTracker
-from stagetrack.observations import simulated_input
+from stagetrack.observations import SimulatedNoise, simulated_input
 from stagetrack.splits import Split, split_tasks
 from stagetrack.trackers import make_tracker
 from stagetrack.trackers.action_lstm import forget_trained_networks
+from stagetrack.trackers.neural import NeuralTracker
 from stagetrack.trial import Trial
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+METHODS = ("task-lstm", "action-lstm", "trial-lstm")
 NOISE = 0.2
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    parser.add_argument("--synthetic", action="store_true", help="the synthetic default (40 trials per task)")
     parser.add_argument("--seed", type=int, default=0, help="split seed")
+    parser.add_argument("--methods", default=",".join(METHODS))
     parser.add_argument("--stream-frames", type=int, default=20_000, help="frames timed per task, stream mode")
-    parser.add_argument("--window-frames", type=int, default=2_000, help="frames timed per task, window mode")
+    parser.add_argument("--window-frames", type=int, default=2_000, help="frames timed per task, window mode (0: skip)")
     args = parser.parse_args()
 
-    splits = split_tasks(load_dataset(args.data), "random", args.seed)
+    trials = synthetic_dataset() if args.synthetic else load_dataset(args.data)
+    splits = split_tasks(trials, "random", args.seed)
     print(f"command: python {shlex.join(sys.argv)}")
+    print(f"data: {'synthetic default (40 synthetic trials per task)' if args.synthetic else args.data}")
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads available; training runs on one")
-    print(", ".join(f"{name}: {len(s.train)} train / {len(s.test)} test" for name, s in splits.items()), "\n")
-    trackers = train_and_report(splits)
+    print(", ".join(f"{name}: {len(s.train)} train / {len(s.validation)} val / {len(s.test)} test" for name, s in splits.items()), "\n")
+    trackers = train_and_report(splits, args.methods.split(","))
     torch.set_num_threads(1)
     time_and_report(trackers, splits, {"stream": args.stream_frames, "window": args.window_frames})
 
 
-def train_and_report(splits: dict[str, Split]) -> dict[tuple[str, str], NeuralTracker]:
-    """Both methods fitted for every task on the training trials of all tasks, with a table of times."""
+def train_and_report(splits: dict[str, Split], methods: list[str]) -> dict[tuple[str, str], NeuralTracker]:
+    """Every method fitted for every task as a noise benchmark fits it, with a table of budgets and times."""
     train = [t for s in splits.values() for t in s.train]
     trackers = {}
     forget_trained_networks()
-    print("| method | task | training trials | training time (s) |\n|---|---|---:|---:|")
-    total = 0.0
-    for method in ("task-lstm", "action-lstm"):
+    print("| method | task | training trials | epochs | optimiser steps | early stop at epoch | training time (s) |")
+    print("|---|---|---:|---:|---:|---:|---:|")
+    totals: dict[str, float] = {}
+    for method in methods:
         for i, (name, split) in enumerate(splits.items()):
             tracker = make_tracker(method, fit_durations(split.train[0].task, split.train))
             start = time.perf_counter()
-            trackers[method, name] = tracker.fit(train)
+            trackers[method, name] = tracker.fit(train, split.validation, SimulatedNoise(0.0, 0))
             seconds = time.perf_counter() - start
-            total += seconds
-            note = " (the network trained above, memoised)" if method == "action-lstm" and i > 0 else ""
-            print(f"| {method} | {name} | {len(tracker.train_names_)} | {seconds:.1f}{note} |")
-    print(f"\ntotal training time: {total:.1f} s\n")
+            totals[method] = totals.get(method, 0.0) + seconds
+            reused = method == "action-lstm" and i > 0
+            note = " (the network trained above, reused)" if reused else ""
+            best = "—" if tracker.best_epoch_ is None else tracker.best_epoch_
+            print(f"| {method} | {name} | {len(tracker.train_names_)} | {len(tracker.history_)} | {tracker.steps_:,} "
+                  f"| {best} | {seconds:.1f}{note} |")
+    print("\n" + ", ".join(f"{method}: {seconds:.1f} s" for method, seconds in totals.items()),
+          f"— total training time {sum(totals.values()):.1f} s\n")
     return trackers
 
 
 def time_and_report(
     trackers: dict[tuple[str, str], NeuralTracker], splits: dict[str, Split], budgets: dict[str, int]
 ) -> None:
-    """A table of online frames per second in both inference modes, and test accuracy in stream mode."""
-    print("| method | inference | task | steps | frames/s per stream (1 thread) | test frame accuracy, noise 0.2 |")
+    """A table of online frames per second per inference mode, and test accuracy in stream mode."""
+    print(f"| method | inference | task | steps | frames/s per stream (1 thread) | test frame accuracy, noise {NOISE} |")
     print("|---|---|---|---:|---:|---:|")
     for (method, name), tracker in trackers.items():
         inputs = [simulated_input(t, NOISE, 0) for t in splits[name].test]
-        for inference, budget in budgets.items():
-            tracker.inference = inference
-            fps = frames_per_second(tracker, inputs, budget)
+        modes = ["stream", "window"] if "inference" in tracker.inference_params and budgets["window"] else ["stream"]
+        for inference in modes:
+            if tracker.inference_params:
+                tracker.inference = inference
+            fps = frames_per_second(tracker, inputs, budgets[inference])
             # Window mode is too slow to score every test trial; stream mode is what the benchmarks run.
             shown = f"{frame_accuracy(tracker, splits[name].test, inputs):.3f}" if inference == "stream" else "—"
             print(f"| {method} | {inference} | {name} | {tracker.task.n_steps} | {fps:,.0f} | {shown} |")
-        tracker.inference = "stream"
+        if tracker.inference_params:
+            tracker.inference = "stream"
 
 
 def frames_per_second(tracker: NeuralTracker, inputs: list[np.ndarray], budget: int) -> float:
     """Frames per second of ``update`` over the test inputs, trial after trial, up to ``budget`` frames."""
     frames, seconds = 0, 0.0
-    for observations in inputs:
-        chunk = observations[: budget - frames]
-        tracker.reset()
-        start = time.perf_counter()
-        for o in chunk:
-            tracker.update(o)
-        seconds += time.perf_counter() - start
-        frames += len(chunk)
-        if frames >= budget:
-            break
+    while frames < budget:
+        for observations in inputs:
+            chunk = observations[: budget - frames].tolist()
+            tracker.reset()
+            start = time.perf_counter()
+            for o in chunk:
+                tracker.update(o)
+            seconds += time.perf_counter() - start
+            frames += len(chunk)
+            if frames >= budget:
+                break
     return frames / seconds
 
 

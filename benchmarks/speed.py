@@ -27,7 +27,11 @@ from stagetrack.trial import Trial, make_trial
 NOISE_LEVEL = 0.1
 N_TRAINING_TRIALS = 5
 # Speed does not depend on how well a network learned: one epoch is enough to time it.
-FIT_PARAMS = {"task-lstm": {"epochs": 1}, "action-lstm": {"epochs": 1}}
+FIT_PARAMS = {
+    "task-lstm": {"epochs": 1, "min_steps": 0},
+    "action-lstm": {"epochs": 1, "min_steps": 0},
+    "trial-lstm": {"max_epochs": 1},
+}
 
 
 def walk_trial(task: Task, name: str, rng: np.random.Generator) -> Trial:

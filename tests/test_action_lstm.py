@@ -13,12 +13,12 @@ from stagetrack.trackers.action_lstm import (  # noqa: E402
     chain_step,
     duration_features,
     initial_outputs,
+    instance_inputs,
     instance_targets,
-    training_sequences,
 )
 from stagetrack.trial import make_trial  # noqa: E402
 
-SMALL = {"hidden": 16, "fc": 16, "window_s": 4.0, "epochs": 20, "lr": 1e-2, "batch_size": 64}
+SMALL = {"hidden": 16, "fc": 16, "window_s": 4.0, "epochs": 20, "min_steps": 0, "lr": 1e-2, "batch_size": 64}
 # The same actions, a longer sequence: the generic network must serve it untrained.
 LONGER = Task(name="toy_longer", fps=5, actions={0: "null", 1: "a", 2: "b"}, steps=[0, 1, 2, 1, 2, 1, 0])
 
@@ -41,20 +41,31 @@ def test_read_out(started, completed, step):
     assert chain_step(np.array(started, bool), np.array(completed, bool)) == step
 
 
-def test_targets_and_the_teacher_forced_previous_instance_lag_one_frame(nn_toy):
+def test_inputs_show_the_previous_instance_one_frame_late_or_up_to_a_lead_early(nn_toy):
     task, trials = nn_toy
     trial = trials[0]
-    inputs, targets = training_sequences(trial, fit_durations(task, trials), trial.ideal_actions)
+    fitted = fit_durations(task, trials)
+    targets = instance_targets(trial.steps, np.arange(task.n_steps))
+    inputs = instance_inputs(trial, fitted, trial.ideal_actions, np.zeros(task.n_steps, np.int64))
     assert inputs.shape == (trial.n_frames, task.n_steps, 5) and targets.shape == (trial.n_frames, task.n_steps, 2)
     np.testing.assert_array_equal(targets[:, 2, 0], trial.steps >= 2)
     np.testing.assert_array_equal(targets[:, 2, 1], trial.steps > 2)
-    # Instance i reads instance i - 1's ground truth one frame earlier ...
+    # Without a lead, instance i reads instance i - 1's ground truth one frame earlier ...
     np.testing.assert_array_equal(inputs[1:, 1:, 3:], targets[:-1, :-1])
     # ... the first instance reads a virtual one, started and completed ...
     assert (inputs[:, 0, 3:] == 1).all()
     # ... and before the first frame the trial is in step 0, as at inference.
     np.testing.assert_array_equal(inputs[0, 1:, 3:], initial_outputs(task.n_steps)[:-1])
     np.testing.assert_array_equal(inputs[:, :, 0], trial.ideal_actions[:, None] == task.step_actions[None, :])
+    # A lead of 3 frames for instance 2 shows instance 1 three frames ahead of that (clipped at the end).
+    lead = np.array([0, 0, 3, 0, 0])
+    early = instance_inputs(trial, fitted, trial.ideal_actions, lead)
+    np.testing.assert_array_equal(early[1:-3, 2, 3:], targets[3:-1, 1])
+    np.testing.assert_array_equal(early[:, 3, 3:], inputs[:, 3, 3:])
+    # So the previous instance's completion no longer gives this instance's start away: here it
+    # is shown two frames before the start (three of lead, less the frame of lag).
+    started = int(np.flatnonzero(targets[:, 2, 0])[0])
+    assert early[started - 2, 2, 4] == 1 and targets[started - 2, 2, 0] == 0 and early[started - 3, 2, 4] == 0
 
 
 def test_durations_enter_as_log1p_seconds(nn_toy):

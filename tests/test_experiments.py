@@ -135,7 +135,7 @@ def test_train_saves_models_that_the_benchmark_then_loads(tmp_path):
     pytest.importorskip("torch")
     models = tmp_path / "models"
     config = tmp_path / "tiny.yaml"
-    config.write_text("method_params:\n  task-lstm: {hidden: 8, layers: 1, fc: 8, epochs: 1}\nsynthetic_trials: 5\n")
+    config.write_text("method_params:\n  task-lstm: {hidden: 8, layers: 1, fc: 8, epochs: 1, min_steps: 0}\nsynthetic_trials: 5\n")
     output = invoke("train", "--method", "task-lstm", "--config", config, "--tasks", "lack_side_table",
                     "--out", models).output
     assert "saved" in output

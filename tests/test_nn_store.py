@@ -10,10 +10,15 @@ torch = pytest.importorskip("torch")
 
 from stagetrack.durations import fit_durations  # noqa: E402
 from stagetrack.nn.store import load_or_fit, model_key, model_path, sidecar_path, trial_fingerprint  # noqa: E402
+from stagetrack.observations import RecognizerOutputs, SimulatedNoise  # noqa: E402
 from stagetrack.trackers import make_tracker  # noqa: E402
 from stagetrack.trial import make_trial  # noqa: E402
 
-TINY = {"hidden": 8, "fc": 8, "epochs": 1, "window_s": 4.0}
+TINY = {
+    "task-lstm": {"hidden": 8, "fc": 8, "epochs": 1, "min_steps": 0, "window_s": 4.0},
+    "action-lstm": {"hidden": 8, "fc": 8, "epochs": 1, "min_steps": 0, "window_s": 4.0},
+    "trial-lstm": {"hidden": 8, "fc": 8, "max_epochs": 1, "rate_hz": 2.5},
+}
 
 
 def test_the_key_ignores_trial_order_and_follows_everything_else():
@@ -35,12 +40,13 @@ def test_paths_name_the_method_and_the_task(tmp_path):
     assert sidecar_path(path) == tmp_path / "task-lstm__toy__0123.json"
 
 
-@pytest.mark.parametrize("method", ["task-lstm", "action-lstm"])
+@pytest.mark.parametrize("method", list(TINY))
 def test_load_or_fit_trains_and_saves_once_then_loads(method, nn_toy, tmp_path, monkeypatch):
     task, trials = nn_toy
     train, validation, observations = trials[:6], trials[44:], trials[40].ideal_actions
     fitted = fit_durations(task, train)
-    first = load_or_fit(make_tracker(method, fitted, **TINY), train, tmp_path, validation=validation, split_seed=2)
+    tiny = TINY[method]
+    first = load_or_fit(make_tracker(method, fitted, **tiny), train, tmp_path, validation=validation, split_seed=2)
     saved = sorted(tmp_path.glob("*.pt"))
     assert len(saved) == 1 and saved[0].name.startswith(f"{method}__toy_nn__")
     description = json.loads(sidecar_path(saved[0]).read_text())
@@ -50,15 +56,31 @@ def test_load_or_fit_trains_and_saves_once_then_loads(method, nn_toy, tmp_path, 
         raise AssertionError("load_or_fit trained although a matching model was saved")
 
     monkeypatch.setattr(type(first), "fit", no_training)
-    again = load_or_fit(make_tracker(method, fitted, inference="window", **TINY), train[::-1], tmp_path)
-    assert again.inference == "window"  # the caller's inference settings, the saved network
+    settings = {"inference": "window"} if first.inference_params else {}
+    again = load_or_fit(make_tracker(method, fitted, **settings, **tiny), train[::-1], tmp_path)
+    assert again.inference_settings() == settings  # the caller's inference settings, the saved network
     assert torch.equal(again.model_.out.weight, first.model_.out.weight)
-    again.inference = "stream"
+    for name in settings:
+        setattr(again, name, first.inference_settings()[name])
     np.testing.assert_array_equal(again.predict(observations), first.predict(observations))
     monkeypatch.undo()
 
-    retrained = load_or_fit(make_tracker(method, fitted, **(TINY | {"epochs": 2})), train, tmp_path)
+    budget = "max_epochs" if method == "trial-lstm" else "epochs"
+    retrained = load_or_fit(make_tracker(method, fitted, **(tiny | {budget: 2})), train, tmp_path)
     assert len(retrained.history_) == 2 and len(list(tmp_path.glob("*.pt"))) == 2
+
+
+def test_a_network_fitted_on_a_recognizers_outputs_is_kept_apart_from_the_noise_network(nn_toy, tmp_path):
+    task, trials = nn_toy
+    train = trials[:6]
+    fitted = fit_durations(task, train)
+    outputs = RecognizerOutputs("toy-har", {t.name: t.ideal_actions for t in train})
+    for source in (SimulatedNoise(0.0, 0), SimulatedNoise(0.5, 1), outputs, outputs):
+        load_or_fit(make_tracker("trial-lstm", fitted, **TINY["trial-lstm"]), train, tmp_path, source=source)
+    saved = sorted(tmp_path.glob("*.json"))
+    assert len(saved) == 2  # one for every noise level, one for the recognizer
+    inputs = sorted(str(json.loads(p.read_text())["input"]) for p in saved)
+    assert inputs == ["('recognizer', 'toy-har', False)", "None"]
 
 
 def test_a_change_of_labels_is_a_change_of_training_data(nn_toy):

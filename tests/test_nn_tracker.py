@@ -1,4 +1,4 @@
-"""What both neural trackers share: causal online use in both inference modes, state, saving, seeding."""
+"""What the neural trackers share: causal online use (both inference modes of the paper's two), state, saving, seeding."""
 
 import json
 import pickle
@@ -16,8 +16,15 @@ from stagetrack.task import Task  # noqa: E402
 from stagetrack.trackers import make_tracker, tracker_class  # noqa: E402
 from stagetrack.trackers.action_lstm import forget_trained_networks  # noqa: E402
 
-TINY = {"hidden": 8, "fc": 8, "epochs": 2, "window_s": 4.0, "lr": 1e-2, "batch_size": 64}
-METHODS = ["task-lstm", "action-lstm"]
+WINDOWED = {"hidden": 8, "fc": 8, "epochs": 2, "min_steps": 0, "window_s": 4.0, "lr": 1e-2, "batch_size": 64}
+TINY = {
+    "task-lstm": WINDOWED,
+    "action-lstm": WINDOWED,
+    "trial-lstm": {"hidden": 8, "fc": 8, "max_epochs": 3, "rate_hz": 2.5, "batch_size": 4, "lr": 1e-2},
+}
+METHODS = list(TINY)
+PAPER = ["task-lstm", "action-lstm"]
+MODES = [(m, "stream") for m in METHODS] + [(m, "window") for m in PAPER]
 
 
 @pytest.fixture(scope="module")
@@ -29,11 +36,18 @@ def toy(nn_toy):
     return fit_durations(task, train), train, observations
 
 
-@pytest.fixture(scope="module", params=[(m, i) for m in METHODS for i in ("stream", "window")], ids="-".join)
+def tiny(method: str, **params):
+    """Tiny settings of a method (and ``inference`` only where the method has it)."""
+    if params.get("inference") == "stream" and method not in PAPER:
+        params.pop("inference")
+    return TINY[method] | params
+
+
+@pytest.fixture(scope="module", params=MODES, ids="-".join)
 def tracker(request, toy):
     method, inference = request.param
     fitted, train, _ = toy
-    return make_tracker(method, fitted, inference=inference, **TINY).fit(train)
+    return make_tracker(method, fitted, **tiny(method, inference=inference)).fit(train)
 
 
 def run(tracker, observations) -> np.ndarray:
@@ -51,9 +65,9 @@ def test_outputs_up_to_a_frame_ignore_later_frames(tracker, toy):
 
 def test_window_mode_equals_stream_mode_until_the_window_is_full(toy):
     fitted, train, observations = toy
-    for method in METHODS:
-        stream = make_tracker(method, fitted, **TINY).fit(train)
-        window = make_tracker(method, fitted, inference="window", **TINY).fit(train)
+    for method in PAPER:
+        stream = make_tracker(method, fitted, **TINY[method]).fit(train)
+        window = make_tracker(method, fitted, inference="window", **TINY[method]).fit(train)
         full = window.window_frames
         assert full == 20
         np.testing.assert_array_equal(window.predict(observations)[:full], stream.predict(observations)[:full])
@@ -69,20 +83,24 @@ def test_state_survives_json_and_restores_into_another_tracker(tracker, toy, cut
     tracker.set_state(snapshot)
     np.testing.assert_array_equal([tracker.update(o) for o in observations[cut:]], uninterrupted[cut:])
 
-    other = make_tracker(tracker.name, fitted, inference=tracker.inference, **TINY).fit(train)
+    other = make_tracker(tracker.name, fitted, **tiny(tracker.name, **tracker.inference_settings())).fit(train)
     other.set_state(snapshot)
     np.testing.assert_array_equal([other.update(o) for o in observations[cut:]], uninterrupted[cut:])
 
 
-def test_state_holds_the_hidden_state_and_the_window_as_nested_lists(tracker, toy):
-    run(tracker, toy[2][:30])
+def test_state_holds_the_hidden_state_and_what_is_held_of_the_inputs_as_nested_lists(tracker, toy):
+    run(tracker, toy[2][:31])
     state = tracker.get_state()
     assert set(tracker.state_fields) <= set(state)
     hidden = state["lstm_state"]
     assert len(hidden) == tracker.layers and len(hidden[0]) == 2
     assert np.shape(hidden[0][0]) == (tracker.n_streams, tracker.hidden)
-    held = 20 if tracker.inference == "window" else 0  # only the window mode keeps past inputs
-    assert np.shape(state["window"])[:2] == (tracker.n_streams, held)
+    if tracker.name in PAPER:
+        held = 20 if tracker.inference == "window" else 0  # only the window mode keeps past inputs
+        assert np.shape(state["window"])[:2] == (tracker.n_streams, held)
+    else:
+        # Blocks of 2 frames at 2.5 Hz and 5 fps: the 31st frame waits in an open block.
+        assert state["block_count"] == 1 and sum(state["block_sum"]) == 1
 
 
 def test_one_hot_soft_input_equals_hard_input(tracker, toy):
@@ -105,7 +123,7 @@ def test_same_seed_same_predictions_other_seed_other_network(method, toy):
     runs = []
     for seed in (0, 0, 1):
         forget_trained_networks()  # the action network would otherwise be reused, not retrained
-        tracker = make_tracker(method, fitted, random_state=seed, **TINY).fit(train)
+        tracker = make_tracker(method, fitted, random_state=seed, **TINY[method]).fit(train)
         runs.append((tracker.predict(observations), tracker.model_.fc.weight.detach().clone(), tracker.history_))
     np.testing.assert_array_equal(runs[0][0], runs[1][0])
     assert torch.equal(runs[0][1], runs[1][1]) and runs[0][2] == runs[1][2]
@@ -115,36 +133,37 @@ def test_same_seed_same_predictions_other_seed_other_network(method, toy):
 @pytest.mark.parametrize("method", METHODS)
 def test_save_and_load_give_an_identical_tracker(method, toy, nn_toy, tmp_path):
     fitted, train, observations = toy
-    tracker = make_tracker(method, fitted, **TINY).fit(train, validation=nn_toy[1][44:])
+    tracker = make_tracker(method, fitted, **TINY[method]).fit(train, validation=nn_toy[1][44:])
     path = tracker.save(tmp_path / "model.pt", data_dir="/data/here", split_seed=3)
     loaded = tracker_class(method).load(path, fitted)
     np.testing.assert_array_equal(loaded.predict(observations), tracker.predict(observations))
     assert loaded.get_params() == tracker.get_params()
     assert loaded.history_ == tracker.history_ and loaded.train_names_ == tracker.train_names_
-    assert loaded.validation_ == tracker.validation_
+    assert loaded.validation_ == tracker.validation_ and loaded.steps_ == tracker.steps_ > 0
 
     sidecar = json.loads((tmp_path / "model.json").read_text())
     assert sidecar["method"] == method and sidecar["task"] == "toy_nn" and sidecar["n_steps"] == 5
     assert sidecar["train_names"] == sorted(t.name for t in train)
     assert sidecar["data_dir"] == "/data/here" and sidecar["split_seed"] == 3 and sidecar["random_state"] == 0
     assert set(sidecar["versions"]) == {"stagetrack", "torch", "numpy"}
-    assert sidecar["validation"]["n_trials"] == 4 and 0 <= sidecar["validation"]["frame_accuracy"] <= 1
-    assert len(sidecar["history"]) == TINY["epochs"]
+    assert sidecar["validation"]["n_trials"] == 4
+    assert sidecar["epochs"] == len(sidecar["history"]) == len(tracker.history_)
+    assert sidecar["steps"] == tracker.steps_ and sidecar["best_epoch"] == tracker.best_epoch_
 
 
 def test_loading_may_change_the_inference_mode_only(toy, tmp_path):
     fitted, train, observations = toy
-    tracker = make_tracker("task-lstm", fitted, **TINY).fit(train)
+    tracker = make_tracker("task-lstm", fitted, **WINDOWED).fit(train)
     path = tracker.save(tmp_path / "model.pt")
     window = tracker_class("task-lstm").load(path, fitted, inference="window")
-    assert window.inference == "window" and window.get_params()["epochs"] == TINY["epochs"]
+    assert window.inference == "window" and window.get_params()["epochs"] == WINDOWED["epochs"]
     with pytest.raises(DataError, match="only"):
         tracker_class("task-lstm").load(path, fitted, epochs=3)
 
 
 def test_loading_checks_the_method_and_the_file(toy, tmp_path):
     fitted, train, _ = toy
-    path = make_tracker("task-lstm", fitted, **TINY).fit(train).save(tmp_path / "model.pt")
+    path = make_tracker("task-lstm", fitted, **WINDOWED).fit(train).save(tmp_path / "model.pt")
     with pytest.raises(DataError, match="'method' is 'task-lstm', expected 'action-lstm'"):
         tracker_class("action-lstm").load(path, fitted)
     garbage = tmp_path / "garbage.pt"
@@ -155,18 +174,24 @@ def test_loading_checks_the_method_and_the_file(toy, tmp_path):
         tracker_class("task-lstm").load(tmp_path / "missing.pt", fitted)
 
 
-def test_a_task_lstm_serves_only_its_own_task(toy, tmp_path):
+@pytest.mark.parametrize("method", ["task-lstm", "trial-lstm"])
+def test_a_per_task_network_serves_only_its_own_task(method, toy, tmp_path):
     fitted, train, _ = toy
-    path = make_tracker("task-lstm", fitted, **TINY).fit(train).save(tmp_path / "model.pt")
+    path = make_tracker(method, fitted, **TINY[method]).fit(train).save(tmp_path / "model.pt")
     other = Task(name="other", fps=5, actions={0: "null", 1: "a", 2: "b"}, steps=[0, 1, 2, 1, 0])
     with pytest.raises(DataError, match="'task' is 'toy_nn', expected 'other'"):
-        tracker_class("task-lstm").load(path, fitted.model_copy(update={"task": other}))
+        tracker_class(method).load(path, fitted.model_copy(update={"task": other}))
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_unfitted_trackers_and_bad_parameters_are_named(method, toy):
-    fitted = toy[0]
+def test_unfitted_trackers_are_named(method, toy):
     with pytest.raises(DataError, match="call fit"):
-        make_tracker(method, fitted).reset()
+        make_tracker(method, toy[0]).reset()
+
+
+@pytest.mark.parametrize("method", PAPER)
+def test_bad_parameters_are_named(method, toy):
     with pytest.raises(DataError, match="'inference' is 'batch'"):
-        make_tracker(method, fitted, inference="batch")
+        make_tracker(method, toy[0], inference="batch")
+    with pytest.raises(DataError, match="'window_state' is 'warm'"):
+        make_tracker(method, toy[0], window_state="warm")

@@ -1,4 +1,4 @@
-"""The shared training loop: it learns, it is seeded, and it leaves torch's global settings alone."""
+"""The shared training loop: it learns, it is seeded, its budget is kept both ways, early stopping keeps the best."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,7 @@ import pytest
 pytestmark = pytest.mark.nn
 torch = pytest.importorskip("torch")
 
-from stagetrack.nn.training import masked_cross_entropy, one_thread, train_network  # noqa: E402
+from stagetrack.nn.training import fit, masked_cross_entropy, new_network, one_thread, train_network  # noqa: E402
 from stagetrack.nn.windows import Series, Windows  # noqa: E402
 
 
@@ -17,23 +17,62 @@ def copy_task_windows() -> Windows:
     return Windows.cut([Series(np.eye(3)[classes], classes, window=20, stride=5)])
 
 
-def fit(seed: int = 0):
+def train(seed: int = 0, **budget):
+    budget = {"epochs": 8} | budget
     return train_network(
         copy_task_windows(), masked_cross_entropy, n_inputs=3, n_outputs=3,
-        hidden=8, layers=2, fc=8, epochs=8, batch_size=16, lr=1e-2, seed=seed,
+        hidden=8, layers=2, fc=8, batch_size=16, lr=1e-2, seed=seed, **budget,
     )
 
 
 def test_loss_falls_and_there_is_one_value_per_epoch():
-    _, history = fit()
-    assert len(history) == 8
-    assert history[-1] < 0.5 * history[0]
+    training = train()
+    assert training.epochs == len(training.history) == 8
+    assert training.steps == 8 * 5  # 77 windows in batches of 16
+    assert training.history[-1] < 0.5 * training.history[0]
+    assert training.best_epoch is None and training.scores == []
+
+
+def test_min_steps_adds_epochs_until_the_step_budget_is_spent():
+    training = train(epochs=1, min_steps=12)
+    assert training.epochs == 3 and training.steps == 15
+
+
+def test_windows_drawn_afresh_every_epoch_see_the_epoch_and_the_network():
+    seen = []
+
+    def windows(epoch, net):
+        seen.append((epoch, type(net).__name__))
+        return copy_task_windows()
+
+    train_network(windows, masked_cross_entropy, n_inputs=3, n_outputs=3, hidden=4, layers=1, fc=4,
+                  epochs=3, batch_size=64, lr=1e-2, seed=0)
+    assert seen == [(0, "RecurrentNet"), (1, "RecurrentNet"), (2, "RecurrentNet")]
+
+
+def test_early_stopping_keeps_the_best_weights_and_stops_after_patience():
+    windows = copy_task_windows()
+    net = new_network(3, 3, hidden=8, layers=1, fc=8, seed=0)
+    scores = iter([1.0, 5.0, 2.0, 3.0, 4.0, 9.0])
+    kept = {}
+
+    def validate(current):
+        score = next(scores)
+        kept[score] = {k: v.clone() for k, v in current.state_dict().items()}
+        return score
+
+    def batches(epoch):
+        yield windows.batch(torch.arange(len(windows)))
+
+    training = fit(net, batches, masked_cross_entropy, lr=1e-2, epochs=10, validate=validate, patience=3)
+    assert training.epochs == 5 and training.best_epoch == 2
+    assert [s for _, s in training.scores] == [1.0, 5.0, 2.0, 3.0, 4.0]
+    for name, value in net.state_dict().items():
+        assert torch.equal(value, kept[5.0][name]), name
 
 
 def test_same_seed_same_weights_other_seed_other_weights():
-    a, _ = fit(0)
-    b, _ = fit(0)
-    c, _ = fit(1)
+    a, b, c = train(0).net, train(0).net, train(1).net
     for (name, wa), wb, wc in zip(a.state_dict().items(), b.state_dict().values(), c.state_dict().values()):
         assert torch.equal(wa, wb), name
     assert not torch.equal(a.fc.weight, c.fc.weight)
@@ -42,7 +81,7 @@ def test_same_seed_same_weights_other_seed_other_weights():
 def test_global_random_state_and_thread_count_are_left_alone():
     threads = torch.get_num_threads()
     before = torch.get_rng_state()
-    fit()
+    train()
     assert torch.equal(torch.get_rng_state(), before)
     assert torch.get_num_threads() == threads
 

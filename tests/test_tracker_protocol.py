@@ -32,8 +32,12 @@ TRIALS = [make_trial(TASK, f"toy-{i}", scripted_actions(RNG), fps=TASK.fps) for 
 FITTED = fit_durations(TASK, TRIALS[:4])
 TEST_TRIAL = TRIALS[4]
 # Trackers that learn, at a size that trains in a moment: these tests check the protocol only.
-TINY = {"hidden": 8, "layers": 1, "fc": 8, "epochs": 1}
-PARAMS = {"task-lstm": TINY, "action-lstm": TINY}
+TINY = {"hidden": 8, "layers": 1, "fc": 8}
+PARAMS = {
+    "task-lstm": TINY | {"epochs": 1, "min_steps": 0},
+    "action-lstm": TINY | {"epochs": 1, "min_steps": 0},
+    "trial-lstm": TINY | {"max_epochs": 1},
+}
 OBSERVATIONS = add_noise(TEST_TRIAL.ideal_actions, TASK.n_actions, 0.1, np.random.default_rng(1))
 
 

@@ -82,7 +82,7 @@ class ActionLSTM(WindowedTracker):
         lead_s: float = 1.0,
         noise: float = 0.2,
         epochs: int = 2,
-        min_steps: int = 0,
+        min_steps: int = 2000,
         batch_size: int = 128,
         lr: float = 1e-4,
         inference: str = "stream",

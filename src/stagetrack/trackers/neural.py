@@ -299,12 +299,12 @@ class PerTaskNetwork(NeuralTracker):
 class WindowedTracker(NeuralTracker):
     """A network trained on ``window_s`` sequences of the training trials (the paper's two networks).
 
-    ``window_state`` says how a training sequence begins. ``"stream"`` (default): every trial is cut
-    into consecutive ``window_s`` chunks, trained in time order, each starting from the state in
-    which the network left the previous chunk (:func:`~stagetrack.nn.sequences.carried_chunks`):
-    training sees the state that stream inference carries over the whole trial. ``"zero"``: the
-    paper's windows every ``stride_s``, each from a zero state (then stream inference equals window
-    inference, and nothing longer than a window can be learned). The simulated noise of the
+    ``window_state`` says how a training sequence begins. ``"zero"``: the paper's windows every
+    ``stride_s``, each from a zero state (then stream inference equals window inference, and
+    nothing longer than a window can be learned). ``"stream"``: every trial is cut into consecutive
+    ``window_s`` chunks, trained in time order, each starting from the state in which the network
+    left the previous chunk (:func:`~stagetrack.nn.sequences.carried_chunks`): training sees the
+    state that stream inference carries over the whole trial. The simulated noise of the
     training input (a fraction ``noise`` of frames replaced by another action) is drawn afresh every
     epoch. The budget is ``epochs`` epochs and at least ``min_steps`` optimiser steps, so that a
     small data set (few batches per epoch) is not under-trained. With validation trials, :meth:`fit`
@@ -325,16 +325,20 @@ class WindowedTracker(NeuralTracker):
         fc: int = 50,
         window_s: float = 5.0,
         stride_s: float = 1.0,
-        window_state: str = "stream",
+        window_state: str = "zero",
         noise: float = 0.2,
         epochs: int = 15,
-        min_steps: int = 0,
+        min_steps: int = 1000,
         batch_size: int = 128,
         lr: float = 1e-3,
         inference: str = "stream",
         random_state: int = 0,
     ) -> None:
-        """The defaults are the paper's settings for the task LSTM; subclasses may change them."""
+        """The defaults are the paper's settings for the task LSTM; subclasses may change them.
+
+        ``min_steps=1000`` is about the paper's own budget: 15 epochs of 5 s windows every 1 s of its
+        66 IKEA ASM training trials per task, 128 a batch, are ~960 optimiser steps (HA4M: ~1,450).
+        """
         for parameter, value, allowed in (("inference", inference, INFERENCE_MODES), ("window_state", window_state, WINDOW_STATES)):
             if value not in allowed:
                 raise DataError(f"{self.name}: parameter {parameter!r} is {value!r}, expected one of {allowed}")

@@ -1,0 +1,98 @@
+"""The trial LSTM: blocks of frames held causally, whole-trial training with early stopping, recognizer runs."""
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.nn
+torch = pytest.importorskip("torch")
+
+from stagetrack.durations import fit_durations  # noqa: E402
+from stagetrack.metrics import macro_f1  # noqa: E402
+from stagetrack.observations import RecognizerOutputs, SimulatedNoise, add_noise, simulated_input  # noqa: E402
+from stagetrack.trackers.trial_lstm import VALIDATION_NOISE, TrialLSTM  # noqa: E402
+
+TINY = {"hidden": 8, "fc": 8, "rate_hz": 2.5, "max_epochs": 6, "batch_size": 4, "lr": 1e-2, "eval_every": 1}
+
+
+class Spy(RecognizerOutputs):
+    """Recognizer outputs that remember which trials were read."""
+
+    def observations(self, trial):
+        self.read.add(trial.name)
+        return super().observations(trial)
+
+
+def recognizer(trials, soft: bool, name: str = "toy-har") -> Spy:
+    """A recognizer that gets 20 % of the frames wrong, as top-1 indices or probability vectors."""
+    rng = np.random.default_rng(3)
+    outputs = {}
+    for t in trials:
+        top1 = add_noise(t.ideal_actions, t.task.n_actions, 0.2, rng)
+        outputs[t.name] = 0.1 + 0.7 * np.eye(t.task.n_actions)[top1] if soft else top1
+    spy = Spy(name, outputs, soft=soft)
+    object.__setattr__(spy, "read", set())
+    return spy
+
+
+def test_one_network_serves_every_noise_level_and_each_recognizer_gets_its_own(nn_toy):
+    _, trials = nn_toy
+    assert TrialLSTM.input_key(SimulatedNoise(0.0, 0)) is None
+    assert TrialLSTM.input_key(SimulatedNoise(0.5, 2)) is None
+    hard, soft = recognizer(trials[:2], False), recognizer(trials[:2], True)
+    assert TrialLSTM.input_key(hard) == ("recognizer", "toy-har", False)
+    assert TrialLSTM.input_key(soft) == ("recognizer", "toy-har", True)
+
+
+def test_the_estimate_changes_only_at_the_end_of_a_block_and_starts_in_step_0(nn_toy):
+    task, trials = nn_toy
+    tracker = TrialLSTM(fit_durations(task, trials[:8]), **TINY).fit(trials[:8])
+    assert tracker.block == 2  # 5 fps at 2.5 Hz
+    observations = simulated_input(trials[40], 0.2, 0)
+    steps = tracker.predict(observations)
+    assert steps[0] == 0
+    changes = np.flatnonzero(np.diff(steps)) + 1
+    assert (changes % 2 == 1).all()  # frame 2k + 1 ends block k
+
+
+def test_early_stopping_keeps_the_best_validation_score_of_the_online_tracker(nn_toy):
+    task, trials = nn_toy
+    train, validation = trials[:8], trials[44:]
+    tracker = TrialLSTM(fit_durations(task, train), **TINY).fit(train, validation)
+    record = tracker.validation_
+    assert record["n_trials"] == 4 and record["input"].startswith("simulated noise")
+    assert [e for e, _ in record["scores"]] == list(range(1, 7))
+    assert tracker.best_epoch_ == record["best_epoch"] == max(record["scores"], key=lambda es: es[1])[0]
+    # The score of the kept weights, computed over whole trials at once, is what the tracker does frame by frame.
+    online = np.mean([macro_f1(t.steps, tracker.predict(simulated_input(t, level, 0))) for t in validation for level in VALIDATION_NOISE])
+    assert online == pytest.approx(record["best_score"], abs=1e-3)
+
+
+def test_without_validation_trials_it_trains_the_whole_budget(nn_toy):
+    task, trials = nn_toy
+    tracker = TrialLSTM(fit_durations(task, trials[:8]), **TINY).fit(trials[:8])
+    assert len(tracker.history_) == 6 and tracker.steps_ == 12 and tracker.best_epoch_ is None
+    assert tracker.validation_ is None
+
+
+@pytest.mark.parametrize("soft", [False, True], ids=["top1", "probabilities"])
+def test_a_recognizer_run_trains_on_the_recognizers_outputs_of_the_training_trials(soft, nn_toy):
+    task, trials = nn_toy
+    train, validation = trials[:8], trials[44:]
+    source = recognizer(train + validation, soft)
+    tracker = TrialLSTM(fit_durations(task, train), **TINY).fit(train + trials[8:12], validation, source=source)
+    # Every training trial the recognizer covers is read (trials 8-11 have no outputs: simulated input only).
+    assert {t.name for t in train} <= source.read and not {t.name for t in trials[8:12]} & source.read
+    assert tracker.validation_["input"] == f"recognizer {source.label}"
+    steps = tracker.predict(source.outputs[validation[0].name])
+    assert steps.shape == (validation[0].n_frames,) and steps.max() < task.n_steps
+
+
+def test_recognizer_outputs_change_the_training(nn_toy):
+    task, trials = nn_toy
+    train = trials[:8]
+    fitted = fit_durations(task, train)
+    plain = TrialLSTM(fitted, **TINY).fit(train)
+    again = TrialLSTM(fitted, **TINY).fit(train, source=SimulatedNoise(0.3, 1))
+    har = TrialLSTM(fitted, **TINY).fit(train, source=recognizer(train, False))
+    assert torch.equal(plain.model_.out.weight, again.model_.out.weight)  # simulated noise: the source is not read
+    assert not torch.equal(plain.model_.out.weight, har.model_.out.weight)
