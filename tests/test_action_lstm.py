@@ -18,7 +18,8 @@ from stagetrack.trackers.action_lstm import (  # noqa: E402
 )
 from stagetrack.trial import make_trial  # noqa: E402
 
-SMALL = {"hidden": 16, "fc": 16, "window_s": 4.0, "epochs": 20, "min_steps": 0, "lr": 1e-2, "batch_size": 64}
+# No waits before the trials here: a minute of null would be five times these trials' length.
+SMALL = {"hidden": 16, "fc": 16, "window_s": 4.0, "wait_s": 0.0, "epochs": 20, "min_steps": 0, "lr": 1e-2, "batch_size": 64}
 # The same actions, a longer sequence: the generic network must serve it untrained.
 LONGER = Task(name="toy_longer", fps=5, actions={0: "null", 1: "a", 2: "b"}, steps=[0, 1, 2, 1, 2, 1, 0])
 
@@ -46,7 +47,7 @@ def test_inputs_show_the_previous_instance_one_frame_late_or_up_to_a_lead_early(
     trial = trials[0]
     fitted = fit_durations(task, trials)
     targets = instance_targets(trial.steps, np.arange(task.n_steps))
-    inputs = instance_inputs(trial, fitted, trial.ideal_actions, np.zeros(task.n_steps, np.int64))
+    inputs = instance_inputs(task, trial.steps, fitted, trial.ideal_actions, np.zeros(task.n_steps, np.int64))
     assert inputs.shape == (trial.n_frames, task.n_steps, 5) and targets.shape == (trial.n_frames, task.n_steps, 2)
     np.testing.assert_array_equal(targets[:, 2, 0], trial.steps >= 2)
     np.testing.assert_array_equal(targets[:, 2, 1], trial.steps > 2)
@@ -59,7 +60,7 @@ def test_inputs_show_the_previous_instance_one_frame_late_or_up_to_a_lead_early(
     np.testing.assert_array_equal(inputs[:, :, 0], trial.ideal_actions[:, None] == task.step_actions[None, :])
     # A lead of 3 frames for instance 2 shows instance 1 three frames ahead of that (clipped at the end).
     lead = np.array([0, 0, 3, 0, 0])
-    early = instance_inputs(trial, fitted, trial.ideal_actions, lead)
+    early = instance_inputs(task, trial.steps, fitted, trial.ideal_actions, lead)
     np.testing.assert_array_equal(early[1:-3, 2, 3:], targets[3:-1, 1])
     np.testing.assert_array_equal(early[:, 3, 3:], inputs[:, 3, 3:])
     # So the previous instance's completion no longer gives this instance's start away: here it

@@ -24,9 +24,9 @@ LEGS = Task(
 )
 SMALL = {"hidden": 12, "fc": 12, "layers": 1}
 COUNTING = {
-    "trial-lstm": SMALL | {"rate_hz": 1.0, "max_epochs": 60, "lr": 2e-2, "batch_size": 4},
+    "trial-lstm": SMALL | {"hidden": 16, "rate_hz": 2.0, "max_epochs": 60, "lr": 2e-2, "batch_size": 2},
     "task-lstm": SMALL | {"window_state": "stream", "epochs": 80, "min_steps": 0, "lr": 1e-2, "batch_size": 16},
-    "action-lstm": SMALL | {"epochs": 30, "min_steps": 0, "lr": 1e-2},
+    "action-lstm": SMALL | {"epochs": 60, "min_steps": 0, "lr": 1e-2},
 }
 
 

@@ -16,7 +16,7 @@ from stagetrack.trial import make_trial  # noqa: E402
 
 TINY = {
     "task-lstm": {"hidden": 8, "fc": 8, "epochs": 1, "min_steps": 0, "window_s": 4.0},
-    "action-lstm": {"hidden": 8, "fc": 8, "epochs": 1, "min_steps": 0, "window_s": 4.0},
+    "action-lstm": {"hidden": 8, "fc": 8, "epochs": 1, "min_steps": 0, "window_s": 4.0, "wait_s": 0.0},
     "trial-lstm": {"hidden": 8, "fc": 8, "max_epochs": 1, "rate_hz": 2.5},
 }
 

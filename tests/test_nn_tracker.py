@@ -19,7 +19,7 @@ from stagetrack.trackers.action_lstm import forget_trained_networks  # noqa: E40
 WINDOWED = {"hidden": 8, "fc": 8, "epochs": 2, "min_steps": 0, "window_s": 4.0, "lr": 1e-2, "batch_size": 64}
 TINY = {
     "task-lstm": WINDOWED,
-    "action-lstm": WINDOWED,
+    "action-lstm": WINDOWED | {"wait_s": 0.0},
     "trial-lstm": {"hidden": 8, "fc": 8, "max_epochs": 3, "rate_hz": 2.5, "batch_size": 4, "lr": 1e-2},
 }
 METHODS = list(TINY)

@@ -33,9 +33,28 @@ def test_loss_falls_and_there_is_one_value_per_epoch():
     assert training.best_epoch is None and training.scores == []
 
 
-def test_min_steps_adds_epochs_until_the_step_budget_is_spent():
+def test_min_steps_adds_epochs_until_the_step_budget_is_spent_and_max_epochs_caps_them():
     training = train(epochs=1, min_steps=12)
     assert training.epochs == 3 and training.steps == 15
+    windows = copy_task_windows()
+    capped = fit(new_network(3, 3, hidden=4, layers=1, fc=4, seed=0), lambda epoch: [windows.batch(torch.arange(8))],
+                 masked_cross_entropy, lr=1e-2, epochs=1, min_steps=100, max_epochs=4)
+    assert capped.epochs == 4 and capped.steps == 4
+
+
+def test_annealing_lowers_the_learning_rate_along_a_half_cosine_over_max_epochs(monkeypatch):
+    rates = []
+
+    class Recording(torch.optim.Adam):
+        def step(self, *args, **kwargs):
+            rates.append(self.param_groups[0]["lr"])
+            return super().step(*args, **kwargs)
+
+    monkeypatch.setattr(torch.optim, "Adam", Recording)
+    windows = copy_task_windows()
+    fit(new_network(3, 3, hidden=4, layers=1, fc=4, seed=0), lambda epoch: [windows.batch(torch.arange(8))],
+        masked_cross_entropy, lr=1e-2, epochs=4, max_epochs=4, anneal=True)
+    np.testing.assert_allclose(rates, [1e-2 * (1 + np.cos(np.pi * e / 4)) / 2 for e in range(4)], rtol=1e-6)
 
 
 def test_windows_drawn_afresh_every_epoch_see_the_epoch_and_the_network():
@@ -50,10 +69,10 @@ def test_windows_drawn_afresh_every_epoch_see_the_epoch_and_the_network():
     assert seen == [(0, "RecurrentNet"), (1, "RecurrentNet"), (2, "RecurrentNet")]
 
 
-def test_early_stopping_keeps_the_best_weights_and_stops_after_patience():
+def test_early_stopping_keeps_the_weights_of_the_best_validation_score():
     windows = copy_task_windows()
     net = new_network(3, 3, hidden=8, layers=1, fc=8, seed=0)
-    scores = iter([1.0, 5.0, 2.0, 3.0, 4.0, 9.0])
+    scores = iter([1.0, 5.0, 2.0, 3.0, 4.0, 4.5])
     kept = {}
 
     def validate(current):
@@ -64,9 +83,9 @@ def test_early_stopping_keeps_the_best_weights_and_stops_after_patience():
     def batches(epoch):
         yield windows.batch(torch.arange(len(windows)))
 
-    training = fit(net, batches, masked_cross_entropy, lr=1e-2, epochs=10, validate=validate, patience=3)
-    assert training.epochs == 5 and training.best_epoch == 2
-    assert [s for _, s in training.scores] == [1.0, 5.0, 2.0, 3.0, 4.0]
+    training = fit(net, batches, masked_cross_entropy, lr=1e-2, epochs=6, validate=validate, eval_every=1)
+    assert training.epochs == 6 and training.best_epoch == 2
+    assert [s for _, s in training.scores] == [1.0, 5.0, 2.0, 3.0, 4.0, 4.5]
     for name, value in net.state_dict().items():
         assert torch.equal(value, kept[5.0][name]), name
 

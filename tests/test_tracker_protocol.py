@@ -35,7 +35,7 @@ TEST_TRIAL = TRIALS[4]
 TINY = {"hidden": 8, "layers": 1, "fc": 8}
 PARAMS = {
     "task-lstm": TINY | {"epochs": 1, "min_steps": 0},
-    "action-lstm": TINY | {"epochs": 1, "min_steps": 0},
+    "action-lstm": TINY | {"epochs": 1, "min_steps": 0, "wait_s": 0.0},
     "trial-lstm": TINY | {"max_epochs": 1},
 }
 OBSERVATIONS = add_noise(TEST_TRIAL.ideal_actions, TASK.n_actions, 0.1, np.random.default_rng(1))

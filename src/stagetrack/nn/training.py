@@ -4,14 +4,15 @@ Each epoch's batches come from a function of the epoch number, so that a tracker
 simulated noise every epoch. A budget is stated both ways: at least ``epochs`` epochs and at least
 ``min_steps`` optimiser steps, whichever ends later, so that a small data set (few batches per
 epoch) is not silently under-trained. With a ``validate`` function the loop also scores the
-network every ``eval_every`` epochs, keeps the weights of the best score (early stopping), and
-stops after ``patience`` evaluations without improvement.
+network every ``eval_every`` epochs and keeps the weights of the best score (early stopping: the
+epoch to stop at is chosen on the validation score).
 """
 
 from __future__ import annotations
 
 import copy
 import math
+import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -35,9 +36,9 @@ EpochWindows = Callable[[int, RecurrentNet], Windows]
 class Training:
     """A trained network and how it was trained.
 
-    ``history`` is the mean training loss per epoch; ``steps`` counts optimiser steps. With early
-    stopping, ``best_epoch`` is the epoch (from 1) whose weights were kept and ``scores`` the
-    validation score of each evaluation, as ``(epoch, score)``.
+    ``history`` is the mean training loss per epoch; ``steps`` counts optimiser steps; ``seconds``
+    is the wall time of the training. With early stopping, ``best_epoch`` is the epoch (from 1)
+    whose weights were kept and ``scores`` the validation score of each evaluation, as ``(epoch, score)``.
     """
 
     net: RecurrentNet
@@ -45,6 +46,7 @@ class Training:
     steps: int
     best_epoch: int | None = None
     scores: list[tuple[int, float]] = field(default_factory=list)
+    seconds: float = 0.0
 
     @property
     def epochs(self) -> int:
@@ -117,22 +119,22 @@ def fit(
     max_epochs: int | None = None,
     validate: Callable[[RecurrentNet], float] | None = None,
     eval_every: int = 1,
-    patience: int | None = None,
     clip: float | None = None,
     anneal: bool = False,
 ) -> Training:
-    """Train ``net`` with Adam until ``epochs`` epochs and ``min_steps`` steps are done, or early stopping ends it.
+    """Train ``net`` with Adam until ``epochs`` epochs and ``min_steps`` steps are done.
 
     ``max_epochs`` caps the epochs that ``min_steps`` may add. With ``validate`` (higher is better),
-    the network is scored every ``eval_every`` epochs and the best weights are kept; ``patience``
-    evaluations without improvement end the training. ``clip`` bounds the gradient norm. With
+    the network is scored every ``eval_every`` epochs and the best weights are kept in the end.
+    ``clip`` bounds the gradient norm. With
     ``anneal``, the learning rate falls from ``lr`` to 0 along a half cosine over ``max_epochs``
     epochs. Training runs on one thread (see :func:`one_thread`).
     """
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, max_epochs or epochs) if anneal else None
     training = Training(net, [], 0)
-    best, best_score, waited = None, -math.inf, 0
+    start = time.perf_counter()
+    best, best_score = None, -math.inf
     net.train()
     with one_thread():
         while len(training.history) < epochs or training.steps < min_steps:
@@ -159,14 +161,11 @@ def fit(
                 score = _score(net, validate)
                 training.scores.append((epoch, score))
                 if score > best_score:
-                    best, best_score, waited, training.best_epoch = copy.deepcopy(net.state_dict()), score, 0, epoch
-                else:
-                    waited += 1
-                    if patience is not None and waited >= patience:
-                        break
+                    best, best_score, training.best_epoch = copy.deepcopy(net.state_dict()), score, epoch
     if best is not None:
         net.load_state_dict(best)
     net.eval()
+    training.seconds = time.perf_counter() - start
     return training
 
 

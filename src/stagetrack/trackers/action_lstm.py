@@ -13,6 +13,7 @@ from stagetrack.nn.training import Training, masked_binary_cross_entropy
 from stagetrack.nn.windows import Series
 from stagetrack.observations import InputSource, add_noise
 from stagetrack.splits import trials_by_task
+from stagetrack.task import Task
 from stagetrack.trackers.neural import WindowedTracker
 from stagetrack.trial import Trial
 
@@ -46,13 +47,17 @@ class ActionLSTM(WindowedTracker):
     frame the trial is taken to be in step 0.
 
     **No copy in training.** Training feeds instance ``i`` the ground truth of instance ``i - 1``
-    at the previous frame (teacher forcing), but shown early: its completion moves forward by a
-    random lead of up to ``lead_s`` seconds, drawn per instance, trial and epoch. Fed the exact
-    ground truth, the input "instance ``i - 1`` completed at the previous frame" *is* instance
-    ``i``'s own "started" target one frame earlier, a copy that the network learns instead of its
-    action, and at inference a chain that copies advances on its predecessor alone. With the lead,
-    the start of step ``i`` must be found in its own action, and a predecessor that completes too
-    early (as predictions at inference may) does not start the step.
+    at the previous frame (teacher forcing), but shown early: moved forward by a random lead, drawn
+    per instance, trial and epoch, of up to the whole duration of step ``i - 1`` in that trial.
+    Fed the exact ground truth, the input "instance ``i - 1`` completed at the previous frame"
+    *is* instance ``i``'s own "started" target one frame earlier, a copy that the network learns
+    instead of its action, and at inference a chain that copies advances on its predecessor alone
+    (a lead of up to 1 s was not enough: the chain then advanced an instance a second). With a
+    lead as long as the predecessor, the start of step ``i`` must be found in its own action, and
+    a predecessor that completes too early, as predictions at inference may, does not start it.
+    And every epoch each training trial begins with a wait of null of random length, up to
+    ``wait_s`` seconds: the recorded trials start within seconds, and a chain that never saw a long
+    wait completed its first instance on a timer and ran ahead while nothing happened.
 
     Read-out (paper): threshold both outputs at 0.5; the current step is the last instance
     started but not completed, else the one after the last completed (clipped to the last step).
@@ -79,7 +84,7 @@ class ActionLSTM(WindowedTracker):
         window_s: float = 5.0,
         stride_s: float = 1.0,
         window_state: str = "stream",
-        lead_s: float = 1.0,
+        wait_s: float = 60.0,
         noise: float = 0.2,
         epochs: int = 2,
         min_steps: int = 2000,
@@ -104,7 +109,7 @@ class ActionLSTM(WindowedTracker):
             inference=inference,
             random_state=random_state,
         )
-        self.lead_s = lead_s
+        self.wait_s = wait_s
         # Row a: which instances have action a.
         self._observed_by_action = np.eye(self.task.n_actions, dtype=np.float32)[:, self.task.step_actions]
         self._x_view[:, 1:3] = duration_features(fitted)
@@ -153,19 +158,21 @@ class ActionLSTM(WindowedTracker):
         weights, training = _TRAINED[key]
         net = RecurrentNet(N_INPUTS, N_OUTPUTS, hidden=self.hidden, layers=self.layers, fc=self.fc)
         net.load_state_dict(weights)
-        return Training(net, list(training.history), training.steps)
+        return Training(net, list(training.history), training.steps, seconds=training.seconds)
 
     def _epoch_series(self, trials: list[Trial], rng: np.random.Generator) -> list[Series]:
         """Every instance of every trial, with its task's durations fitted on the given trials of that task."""
         fitted = {name: fit_durations(group[0].task, group) for name, group in trials_by_task(trials).items()}
         series = []
         for trial in trials:
-            noisy = add_noise(trial.ideal_actions, trial.task.n_actions, self.noise, rng)
-            lead = rng.integers(0, round(self.lead_s * trial.fps) + 1, size=trial.task.n_steps)
-            inputs = instance_inputs(trial, fitted[trial.task.name], noisy, lead)
-            targets = instance_targets(trial.steps, np.arange(trial.task.n_steps))
+            task = trial.task
+            wait = np.zeros(rng.integers(0, round(self.wait_s * trial.fps) + 1), np.int64)
+            steps = np.concatenate([wait, trial.steps])
+            noisy = add_noise(task.step_actions[steps], task.n_actions, self.noise, rng)
+            inputs = instance_inputs(task, steps, fitted[task.name], noisy, predecessor_leads(task, steps, rng))
+            targets = instance_targets(steps, np.arange(task.n_steps))
             window = self._window_frames(trial)
-            series += [Series(inputs[:, i], targets[:, i], *window) for i in range(trial.task.n_steps)]
+            series += [Series(inputs[:, i], targets[:, i], *window) for i in range(task.n_steps)]
         return series
 
     def _features(self, observation: int | np.ndarray) -> torch.Tensor:
@@ -203,23 +210,29 @@ def initial_outputs(n_steps: int) -> np.ndarray:
     return instance_targets(np.zeros(1, dtype=np.int64), np.arange(n_steps))[0]
 
 
-def instance_inputs(trial: Trial, fitted: FittedTask, observed: np.ndarray, lead: np.ndarray) -> np.ndarray:
-    """Training inputs ``(frames, n_steps, 5)`` of every instance of a trial.
+def predecessor_leads(task: Task, steps: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Per instance, a lead in frames drawn uniformly up to the frames of the step before it (0 for the first)."""
+    frames = np.bincount(steps, minlength=task.n_steps)
+    return np.concatenate([[0], rng.integers(0, frames[:-1] + 1)])
+
+
+def instance_inputs(task: Task, steps: np.ndarray, fitted: FittedTask, observed: np.ndarray, lead: np.ndarray) -> np.ndarray:
+    """Training inputs ``(frames, n_steps, 5)`` of every instance of a trial with per-frame ``steps``.
 
     ``observed`` are the trial's (noisy) action indices. The previous-instance inputs of instance
     ``i`` are the ground truth of instance ``i - 1`` at the previous frame, ``lead[i]`` frames early
     (before the first frame the trial is in step 0; instance -1 is the virtual one, always started
     and completed).
     """
-    n_steps, n = trial.task.n_steps, trial.n_frames
-    earlier = np.concatenate([np.zeros(1, np.int64), trial.steps[:-1]])
+    n_steps, n = task.n_steps, len(steps)
+    earlier = np.concatenate([np.zeros(1, np.int64), steps[:-1]])
     frames = np.minimum(np.arange(n)[:, None] + np.asarray(lead)[None, :], n - 1)
     # The step that instance i is shown as the previous frame's, and whether instance i - 1 had started / completed then.
     shown, before = earlier[frames], np.arange(-1, n_steps - 1)
     previous = np.stack([shown >= before, shown > before], axis=-1).astype(np.float32)
     return np.concatenate(
         [
-            (observed[:, None] == trial.task.step_actions[None, :]).astype(np.float32)[..., None],
+            (observed[:, None] == task.step_actions[None, :]).astype(np.float32)[..., None],
             np.broadcast_to(duration_features(fitted), (n, n_steps, 2)),
             previous,
         ],

@@ -47,6 +47,7 @@ class NeuralTracker(Tracker):
 
     Learned attributes: ``model_`` (the network), ``history_`` (training loss per epoch),
     ``steps_`` (optimiser steps), ``best_epoch_`` (the epoch kept by early stopping, else None),
+    ``train_seconds_`` (wall time of the training, one thread),
     ``train_names_``, ``validation_`` (what the validation trials said, if any were given).
     """
 
@@ -141,7 +142,8 @@ class NeuralTracker(Tracker):
             )
         own_validation = [t for t in validation if t.task.name == self.task.name]
         training = self._train(selected, own_validation, source)
-        record = {"history": training.history, "steps": training.steps, "best_epoch": training.best_epoch}
+        record = {"history": training.history, "steps": training.steps, "best_epoch": training.best_epoch,
+                  "seconds": training.seconds}
         self._install(training.net, record, [t.name for t in selected], None)
         self.validation_ = self._validation(own_validation, source, training) if own_validation else None
         return self
@@ -151,6 +153,7 @@ class NeuralTracker(Tracker):
         self.history_ = list(record["history"])
         self.steps_ = int(record["steps"])
         self.best_epoch_ = record["best_epoch"]
+        self.train_seconds_ = record.get("seconds")
         self.train_names_ = train_names
         self.validation_ = validation
 
@@ -219,10 +222,11 @@ class NeuralTracker(Tracker):
             "history": self.history_,
             "steps": self.steps_,
             "best_epoch": self.best_epoch_,
+            "seconds": self.train_seconds_,
             "train_names": self.train_names_,
             "validation": self.validation_,
         }
-        shared = ("method", "task", "n_steps", "n_actions", "train_names", "params", "steps", "best_epoch", "history")
+        shared = ("method", "task", "n_steps", "n_actions", "train_names", "params", "steps", "best_epoch", "seconds", "history")
         description = {key: checkpoint[key] for key in shared} | {
             "epochs": len(self.history_),
             "checkpoint": path.name,

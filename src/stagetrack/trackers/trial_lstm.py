@@ -38,16 +38,17 @@ class TrialLSTM(PerTaskNetwork):
     logits over the task's steps), fed one block mean per ``1 / rate_hz`` seconds.
 
     Training: every training trial of the task, whole, ``batch_size`` trials per Adam step,
-    cross-entropy against the step at the last frame of every block, gradient norm clipped at 1.
+    cross-entropy against the step at the last frame of every block, gradient norm clipped at 1,
+    the learning rate annealed from ``lr`` to 0 along a half cosine over ``max_epochs`` epochs.
     Every epoch each trial's input is drawn afresh: its ideal actions (the action of its
     ground-truth step) with noise at a level drawn uniformly from ``[0, noise_max]``, or, when the
     input source is a recognizer that has outputs for the trial, with probability
     ``recognizer_share`` the recognizer's own outputs of that trial (one-hot top-1 or its
     probabilities, as the source gives them). The network is scored every ``eval_every`` epochs on
     the task's validation trials (macro F1 on the recognizer's outputs in a recognizer run, else on
-    simulated input at the levels of :data:`VALIDATION_NOISE`); the best weights are kept, and
-    ``patience`` evaluations without improvement, or ``max_epochs``, end the training. Without
-    validation trials it trains ``max_epochs`` epochs.
+    simulated input at the levels of :data:`VALIDATION_NOISE`); after ``max_epochs`` epochs the
+    weights of the best evaluation are kept (early stopping). Without validation trials, the last.
+    The defaults were chosen on validation trials (README, "Learned trackers").
 
     :meth:`input_key`: one network serves every noise level; a recognizer run trains one network
     per recognizer and kind of output (top-1 or probabilities).
@@ -62,15 +63,13 @@ class TrialLSTM(PerTaskNetwork):
         hidden: int = 50,
         layers: int = 2,
         fc: int = 50,
-        rate_hz: float = 5.0,
-        noise_max: float = 0.4,
+        rate_hz: float = 10.0,
+        noise_max: float = 0.6,
         recognizer_share: float = 0.5,
-        max_epochs: int = 300,
+        max_epochs: int = 200,
         batch_size: int = 2,
-        lr: float = 1e-3,
+        lr: float = 3e-3,
         eval_every: int = 5,
-        patience: int = 8,
-        anneal: bool = False,
         random_state: int = 0,
     ) -> None:
         super().__init__(fitted, hidden=hidden, layers=layers, fc=fc, random_state=random_state)
@@ -81,8 +80,6 @@ class TrialLSTM(PerTaskNetwork):
         self.batch_size = batch_size
         self.lr = lr
         self.eval_every = eval_every
-        self.patience = patience
-        self.anneal = anneal
         self.block = block_frames(fitted.task.fps, rate_hz)
 
     @classmethod
@@ -117,9 +114,9 @@ class TrialLSTM(PerTaskNetwork):
             self.n_inputs, self.n_outputs, hidden=self.hidden, layers=self.layers, fc=self.fc, seed=self.random_state
         )
         return fit(
-            net, batches, masked_cross_entropy, lr=self.lr, epochs=self.max_epochs, clip=1.0,
-            validate=self._scorer(validation, source) if validation else None,
-            eval_every=self.eval_every, patience=self.patience, max_epochs=self.max_epochs, anneal=self.anneal,
+            net, batches, masked_cross_entropy, lr=self.lr, epochs=self.max_epochs, max_epochs=self.max_epochs,
+            clip=1.0, anneal=True, validate=self._scorer(validation, source) if validation else None,
+            eval_every=self.eval_every,
         )
 
     def _block_inputs(self, observations: np.ndarray) -> np.ndarray:

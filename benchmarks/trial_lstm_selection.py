@@ -1,0 +1,96 @@
+"""How the trial LSTM's settings were chosen: candidates scored on validation trials only.
+
+    python benchmarks/trial_lstm_selection.py [--data ../shared/data] [--split-seeds 3] [--jobs 2]
+        [--recognizer stgcn [--soft]] CANDIDATE_JSON [CANDIDATE_JSON ...]
+
+Each candidate is a JSON object of ``trial-lstm`` parameters over the defaults, e.g.
+``'{"rate_hz": 5}'``. For every split seed and IKEA ASM Lack task (the tasks with validation
+trials: the 3 HA4M trials of the real folder leave none), it fits the candidate on the split's
+training trials, exactly as a benchmark does (early stopping on the validation trials included),
+and scores the split's *validation* trials: macro F1 on simulated input at the benchmark's noise
+levels, drawn with another seed than the early-stopping draw (or, with ``--recognizer``, on the
+recognizer's outputs of the validation trials, next to ``baseline-prob`` on the same input). No
+test trial is read. Prints one Markdown row per candidate: mean F1 over splits, tasks and
+validation trials, per noise level, and the mean training time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from joblib import Parallel, delayed
+
+from stagetrack.datasets import open_data
+from stagetrack.durations import fit_durations
+from stagetrack.metrics import macro_f1
+from stagetrack.observations import SimulatedNoise, simulated_input
+from stagetrack.splits import split_tasks
+from stagetrack.trackers import make_tracker
+from stagetrack.trackers.trial_lstm import VALIDATION_NOISE
+
+DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+TASKS = ["lack_coffee_table", "lack_side_table", "lack_tv_bench"]
+#: Another seed than the early-stopping draw, so that the score is not the one the fit maximised.
+SCORE_SEED = 7
+
+
+def score(params: dict, data: Path, split_seed: int, task: str, recognizer: str | None, soft: bool) -> dict:
+    """One candidate on one split and task: validation F1 per input, and the training time."""
+    torch.set_num_threads(1)
+    folder = open_data(data)
+    trials = folder.trials(TASKS)
+    split = split_tasks(trials, "random", split_seed)[task]
+    fitted = fit_durations(split.train[0].task, split.train)
+    source = folder.recognizer(recognizer, trials, soft=soft) if recognizer else SimulatedNoise(0.0, 0)
+    start = time.perf_counter()
+    tracker = make_tracker("trial-lstm", fitted, **params).fit(split.train, split.validation, source)
+    seconds = time.perf_counter() - start
+    if recognizer:
+        inputs = {source.label: [source.observations(t) for t in split.validation]}
+        reference = make_tracker("baseline-prob", fitted).fit(split.train)
+        top1 = [o.argmax(1) if o.ndim == 2 else o for o in inputs[source.label]]
+        baseline = [macro_f1(t.steps, reference.predict(o)) for t, o in zip(split.validation, top1)]
+    else:
+        inputs = {str(p): [simulated_input(t, p, SCORE_SEED) for t in split.validation] for p in VALIDATION_NOISE}
+        baseline = []
+    f1 = {k: float(np.mean([macro_f1(t.steps, tracker.predict(o)) for t, o in zip(split.validation, v)])) for k, v in inputs.items()}
+    return {"f1": f1, "baseline": float(np.mean(baseline)) if baseline else None, "seconds": seconds,
+            "best_epoch": tracker.best_epoch_}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("candidates", nargs="+", type=json.loads)
+    parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    parser.add_argument("--split-seeds", type=int, default=3)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--recognizer", default=None)
+    parser.add_argument("--soft", action="store_true")
+    args = parser.parse_args()
+    print(f"command: python {shlex.join(sys.argv)}\n")
+    header = "recognizer outputs (baseline-prob)" if args.recognizer else " | ".join(map(str, VALIDATION_NOISE)) + " | mean"
+    print(f"| candidate | {header} | training time (s) |")
+    print("|---|" + ("---:|" * (1 if args.recognizer else len(VALIDATION_NOISE) + 1)) + "---:|")
+    jobs = [(seed, task) for seed in range(args.split_seeds) for task in TASKS]
+    for params in args.candidates:
+        results = Parallel(n_jobs=args.jobs)(
+            delayed(score)(params, args.data, seed, task, args.recognizer, args.soft) for seed, task in jobs
+        )
+        seconds = np.mean([r["seconds"] for r in results])
+        per_input = {k: np.mean([r["f1"][k] for r in results]) for k in results[0]["f1"]}
+        if args.recognizer:
+            cells = f"{next(iter(per_input.values())):.1f} ({np.mean([r['baseline'] for r in results]):.1f})"
+        else:
+            cells = " | ".join(f"{v:.1f}" for v in per_input.values()) + f" | {np.mean(list(per_input.values())):.1f}"
+        print(f"| `{json.dumps(params)}` | {cells} | {seconds:.0f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
