@@ -94,12 +94,14 @@ def test_training_reports_every_optimiser_step_while_asked(nn_toy):
     fitted = fit_durations(task, trials[:8])
     calls = []
     with reporting_steps(lambda *args: calls.append(args)):
-        make_tracker("task-lstm", fitted, **(TINY | {"epochs": 3})).fit(trials[:8])
+        trained = make_tracker("task-lstm", fitted, **(TINY | {"epochs": 3})).fit(trials[:8])
     total = calls[-1][1]
-    assert [step for step, _, _ in calls] == list(range(1, total + 1))
-    assert {(t, e) for _, t, e in calls} == {(total, 3)} and total % 3 == 0
+    # Every step, planned totals ahead of it, and a last call that closes the training.
+    assert [step for step, _, _ in calls] == [*range(1, total + 1), total]
+    assert all(planned > step for step, planned, _ in calls[:-1])
+    assert total == trained.steps_ and calls[-1][2] == len(trained.history_)
     make_tracker("task-lstm", fitted, **TINY).fit(trials[:8])
-    assert len(calls) == total  # no hook outside the block
+    assert len(calls) == total + 1  # no hook outside the block
 
 
 @pytest.mark.nn

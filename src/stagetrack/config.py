@@ -14,7 +14,9 @@ from stagetrack.splits import SplitKind
 from stagetrack.trackers import TRACKERS
 
 PAPER_METHODS = ["baseline", "baseline-prob", "hmm", "hmm-viterbi", "task-lstm", "action-lstm"]
-TORCH_FREE_METHODS = [m for m in PAPER_METHODS if "lstm" not in m]
+#: Methods of stagetrack's own, beyond the paper's; the tables list them after the paper's.
+OWN_METHODS = ["trial-lstm"]
+TORCH_FREE_METHODS = [m for m in PAPER_METHODS + OWN_METHODS if "lstm" not in m]
 
 
 #: Where networks are saved and found again when no models folder is given (relative to the working folder).
@@ -37,7 +39,7 @@ def default_methods() -> list[str]:
         import torch  # noqa: F401
     except ImportError:
         return TORCH_FREE_METHODS
-    return PAPER_METHODS
+    return PAPER_METHODS + OWN_METHODS
 
 
 class BenchConfig(BaseModel):
