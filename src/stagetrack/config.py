@@ -11,7 +11,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from stagetrack.errors import DataError
 from stagetrack.splits import SplitKind
 from stagetrack.task import describe_validation_error
-from stagetrack.trackers import TRACKERS
+from stagetrack.trackers import TRACKERS, parse_method
 
 PAPER_METHODS = ["baseline", "baseline-prob", "hmm", "hmm-viterbi", "task-lstm", "action-lstm"]
 TORCH_FREE_METHODS = [m for m in PAPER_METHODS if "lstm" not in m]
@@ -52,7 +52,7 @@ class BenchConfig(BaseModel):
     @field_validator("methods")
     @classmethod
     def _known_methods(cls, methods: list[str]) -> list[str]:
-        unknown = [m for m in methods if m not in TRACKERS]
+        unknown = [m for m in methods if not _known(m)]
         if unknown:
             raise ValueError(f"unknown methods {unknown}; expected some of {list(TRACKERS)}")
         return methods
@@ -69,6 +69,15 @@ class BenchConfig(BaseModel):
         if not levels or any(not 0 <= p <= 1 for p in levels):
             raise ValueError("noise levels must be a non-empty list of numbers in [0, 1]")
         return levels
+
+
+def _known(method: str) -> bool:
+    """True for a registered method or a variant ``name[param=value,...]`` of one."""
+    try:
+        parse_method(method)
+    except DataError:
+        return False
+    return True
 
 
 def load_config(path: Path | None, **overrides: Any) -> BenchConfig:

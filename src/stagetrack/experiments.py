@@ -27,10 +27,19 @@ from stagetrack.datasets import DataFolder, open_data
 from stagetrack.datasets.synthetic import synthetic_dataset
 from stagetrack.durations import FittedTask, fit_durations
 from stagetrack.errors import DataError
-from stagetrack.metrics import confusion, trial_metrics
+from stagetrack.metrics import (
+    calibration_counts,
+    confusion,
+    expected_calibration_error,
+    forecast_errors,
+    trial_metrics,
+)
 from stagetrack.observations import InputSource, SimulatedNoise
 from stagetrack.splits import Split, split_tasks
 from stagetrack.trackers import Tracker, make_tracker, tracker_class
+
+#: Per-trial scores of trackers that report a confidence (and forecasts); NaN for the others.
+FORECAST_METRICS = ("step_left_mae_s", "task_left_mae_s", "ece")
 from stagetrack.trial import Trial
 
 
@@ -45,13 +54,18 @@ class Example:
 
 @dataclass
 class BenchResult:
-    """Per-trial scores, pooled confusion matrices and example trials of one run."""
+    """Per-trial scores, pooled confusion matrices and example trials of one run.
+
+    ``calibration`` holds, per (task, condition, method) of the trackers that report a
+    confidence, the pooled :func:`~stagetrack.metrics.calibration_counts` of the test trials.
+    """
 
     per_trial: pd.DataFrame
     confusions: dict[tuple[str, str, str], np.ndarray]
     examples: dict[tuple[str, str], Example]
     notes: list[str]
     fitted: dict[tuple[int, str], FittedTask] = field(default_factory=dict)
+    calibration: dict[tuple[str, str, str], np.ndarray] = field(default_factory=dict)
 
 
 #: Fitted trackers of one task: method -> input key -> tracker.
@@ -138,7 +152,8 @@ def _fit_one(
     source: InputSource | None,
 ) -> Tracker:
     tracker = make_tracker(method, fitted, **config.method_params.get(method, {}))
-    if config.models_dir is not None and hasattr(tracker, "save"):
+    # Networks are stored by their training (nn.store); trackers that fit in a moment are refitted.
+    if config.models_dir is not None and hasattr(tracker, "training_params"):
         from stagetrack.nn.store import load_or_fit
 
         return load_or_fit(
@@ -178,28 +193,43 @@ def _run_parallel(jobs: list[_Job], n_jobs: int, progress: bool) -> list[tuple]:
     return outputs
 
 
-def _score_trial(job: _Job) -> tuple[list[dict], dict, dict]:
+def _score_trial(job: _Job) -> tuple[list[dict], dict, dict, dict]:
     """Every tracker on every condition of one test trial (runs in a worker process)."""
     if "torch" in sys.modules:
         # One thread per worker: the parallelism is over trials, not inside a network.
         sys.modules["torch"].set_num_threads(1)
     trial = job.trial
-    rows, confusions, examples = [], {}, {}
+    rows, confusions, examples, calibration = [], {}, {}, {}
     for condition in job.conditions:
         observations = condition.observations(trial)
         example = Example(trial, observations) if job.keep_example and _first_seed(condition) else None
         for method, by_key in job.trackers.items():
             tracker = by_key[tracker_class(method).input_key(condition)]
-            predicted = tracker.predict(observations)
-            scores = trial_metrics(trial.steps, predicted, trial.fps)
+            predicted, forecast_scores, counts = _estimate(tracker, trial, observations)
+            scores = trial_metrics(trial.steps, predicted, trial.fps) | forecast_scores
             rows.append(_row(job, trial, condition, method, tracker, scores))
             key = (trial.task.name, condition.label, method)
             _add_counts(confusions, key, confusion(trial.steps, predicted, trial.task.n_steps))
+            if counts is not None:
+                _add_counts(calibration, key, counts)
             if example is not None:
                 example.predictions[method] = predicted
         if example is not None:
             examples[(trial.task.name, condition.label)] = example
-    return rows, confusions, examples
+    return rows, confusions, examples, calibration
+
+
+def _estimate(tracker: Tracker, trial: Trial, observations: np.ndarray) -> tuple[np.ndarray, dict, np.ndarray | None]:
+    """The tracker's steps on a trial and, if it reports a confidence, its forecast scores and calibration counts."""
+    # Trackers that override estimate() report at least the probability of their step.
+    if type(tracker).estimate is Tracker.estimate:
+        return tracker.predict(observations), dict.fromkeys(FORECAST_METRICS, math.nan), None
+    estimates = tracker.predict_estimates(observations)
+    counts = calibration_counts(estimates.confidence, estimates.steps == trial.steps)
+    scores = forecast_errors(
+        trial.steps, estimates.step_remaining_s, estimates.task_remaining_s, trial.fps, trial.task.n_steps - 1
+    )
+    return estimates.steps, scores | {"ece": expected_calibration_error(counts)}, counts
 
 
 def _first_seed(condition: InputSource) -> bool:
@@ -227,11 +257,12 @@ def _row(job: _Job, trial: Trial, condition: InputSource, method: str, tracker: 
 
 
 def _collect(outputs: list[tuple], methods: list[str], dataset_override: str | None, notes: list[str]) -> BenchResult:
-    rows, confusions, examples = [], {}, {}
-    for trial_rows, trial_confusions, trial_examples in outputs:
+    rows, confusions, examples, calibration = [], {}, {}, {}
+    for trial_rows, trial_confusions, trial_examples, trial_calibration in outputs:
         rows.extend(trial_rows)
-        for key, matrix in trial_confusions.items():
-            _add_counts(confusions, key, matrix)
+        for pooled, counts in ((confusions, trial_confusions), (calibration, trial_calibration)):
+            for key, matrix in counts.items():
+                _add_counts(pooled, key, matrix)
         examples.update(trial_examples)
     per_trial = pd.DataFrame(rows)
     # Methods keep the configured order (the paper's), which the tables then follow.
@@ -240,5 +271,5 @@ def _collect(outputs: list[tuple], methods: list[str], dataset_override: str | N
     per_trial["method"] = per_trial["method"].astype(str)
     if dataset_override is not None:
         per_trial["dataset"] = dataset_override + "-" + per_trial["dataset"]
-    return BenchResult(per_trial.reset_index(drop=True), confusions, examples, notes)
+    return BenchResult(per_trial.reset_index(drop=True), confusions, examples, notes, calibration=calibration)
 

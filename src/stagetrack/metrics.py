@@ -8,6 +8,10 @@ and how often the estimate jumps back to an earlier step.
 Every step is a class here, the null steps before and after the assembly included: whether the
 worker has started or finished is part of what a tracker must tell, so there is no background
 class to leave out of the segment metrics.
+
+Forecast metrics (for trackers that estimate the time left, the paper's level 3): the mean absolute
+error of the seconds left in the current step and in the task, and the calibration of the
+posterior probability of the reported step (expected calibration error over equal-width bins).
 """
 
 from __future__ import annotations
@@ -126,6 +130,58 @@ def trial_metrics(y_true: np.ndarray, y_pred: np.ndarray, fps: float) -> dict[st
     }
 
 
+def remaining_times(y_true: np.ndarray, fps: float, last_step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame, the true seconds until the current step ends and until the last step begins.
+
+    A step ends at the first frame of the next true segment. The last step never ends, and a
+    segment cut off by the end of the trial has no known end: both are NaN. The time to the last
+    step is 0 once it has begun, and NaN throughout a trial that never reaches it.
+    """
+    y_true = np.asarray(y_true, dtype=np.int64)
+    labels, starts, ends = segments(y_true)
+    frames = np.arange(len(y_true))
+    segment_end = np.repeat(ends, ends - starts).astype(float)
+    segment_end[np.repeat((labels == last_step) | (ends == len(y_true)), ends - starts)] = np.nan
+    reached = np.flatnonzero(y_true == last_step)
+    last_start = reached[0] if len(reached) else np.nan
+    return (segment_end - frames) / fps, np.maximum(last_start - frames, 0.0) / fps
+
+
+def forecast_errors(
+    y_true: np.ndarray, step_left_s: np.ndarray, task_left_s: np.ndarray, fps: float, last_step: int
+) -> dict[str, float]:
+    """Mean absolute errors (s) of the estimated time left in the step and in the task.
+
+    Each mean runs over the frames where both the truth (:func:`remaining_times`) and the
+    estimate are defined, whatever step the tracker reports: it is the error a robot planning
+    with the forecast would see. NaN when there are no such frames.
+    """
+    true_step, true_task = remaining_times(y_true, fps, last_step)
+    return {
+        "step_left_mae_s": _mean_or_nan(_finite(np.abs(np.asarray(step_left_s) - true_step))),
+        "task_left_mae_s": _mean_or_nan(_finite(np.abs(np.asarray(task_left_s) - true_task))),
+    }
+
+
+def calibration_counts(confidence: np.ndarray, correct: np.ndarray, n_bins: int = 10) -> np.ndarray:
+    """``(n_bins, 3)``: per equal-width confidence bin, the frames, the correct frames and the summed confidence."""
+    confidence = np.asarray(confidence, dtype=float)
+    bins = np.minimum((confidence * n_bins).astype(np.int64), n_bins - 1)
+    return np.stack([
+        np.bincount(bins, minlength=n_bins),
+        np.bincount(bins, weights=np.asarray(correct, dtype=float), minlength=n_bins),
+        np.bincount(bins, weights=confidence, minlength=n_bins),
+    ], axis=1).astype(float)
+
+
+def expected_calibration_error(counts: np.ndarray) -> float:
+    """Expected calibration error (percent) of :func:`calibration_counts`: sum over bins of share × |accuracy - confidence|."""
+    frames, correct, confidence = np.asarray(counts, dtype=float).T
+    if frames.sum() == 0:
+        return float("nan")
+    return 100.0 * float(np.abs(correct - confidence).sum() / frames.sum())
+
+
 def confusion(y_true: np.ndarray, y_pred: np.ndarray, n_steps: int) -> np.ndarray:
     """(n_steps, n_steps) frame counts: rows are true steps, columns predicted steps."""
     y_true, y_pred = _pair(y_true, y_pred)
@@ -164,6 +220,10 @@ def _levenshtein(a: np.ndarray, b: np.ndarray) -> int:
         candidate = np.r_[i, substitute_or_delete]
         row = np.minimum.accumulate(candidate - columns) + columns
     return int(row[-1])
+
+
+def _finite(values: np.ndarray) -> np.ndarray:
+    return values[np.isfinite(values)]
 
 
 def _mean_or_nan(values: np.ndarray) -> float:

@@ -1,8 +1,17 @@
-"""Every tracker behind one protocol (:class:`~stagetrack.trackers.base.Tracker`), found by name."""
+"""Every tracker behind one protocol (:class:`~stagetrack.trackers.base.Tracker`), found by name.
+
+A method may name a variant with parameters in brackets, ``hsmm[lag_s=1]`` or
+``hsmm[durations=geometric,skips=false]`` (values read as YAML scalars), so that variants of one
+tracker run side by side in one benchmark under their own names.
+"""
 
 from __future__ import annotations
 
+import re
 from importlib import import_module
+from typing import Any
+
+import yaml
 
 from stagetrack.durations import FittedTask
 from stagetrack.errors import DataError
@@ -16,20 +25,41 @@ TRACKERS: dict[str, str] = {
     "hmm-viterbi": "stagetrack.trackers.hmm:HMMViterbi",
     "task-lstm": "stagetrack.trackers.task_lstm:TaskLSTM",
     "action-lstm": "stagetrack.trackers.action_lstm:ActionLSTM",
+    "hsmm": "stagetrack.trackers.hsmm:HSMM",
 }
+_VARIANT = re.compile(r"^([a-z0-9-]+)(?:\[(.*)\])?$")
+
+
+def parse_method(method: str) -> tuple[str, dict[str, Any]]:
+    """A method name and the parameters of its variant: ``"hsmm[lag_s=1]"`` -> ``("hsmm", {"lag_s": 1})``."""
+    match = _VARIANT.match(method.strip())
+    if not match or match.group(1) not in TRACKERS:
+        name = match.group(1) if match else method
+        raise DataError(f"unknown method {name!r}: expected one of {', '.join(TRACKERS)}, optionally as name[param=value,...]")
+    params: dict[str, Any] = {}
+    for item in filter(None, (part.strip() for part in (match.group(2) or "").split(","))):
+        key, equals, value = item.partition("=")
+        if not equals or not key.strip().isidentifier():
+            raise DataError(f"method {method!r}: expected parameters as name=value, got {item!r}")
+        params[key.strip()] = yaml.safe_load(value.strip())
+    return match.group(1), params
 
 
 def tracker_class(name: str) -> type[Tracker]:
-    """The tracker class registered under ``name``."""
-    if name not in TRACKERS:
-        raise DataError(f"unknown method {name!r}: expected one of {', '.join(TRACKERS)}")
-    module, attribute = TRACKERS[name].split(":")
+    """The tracker class registered under ``name`` (or the method of a variant ``name[...]``)."""
+    module, attribute = TRACKERS[parse_method(name)[0]].split(":")
     return getattr(import_module(module), attribute)
 
 
 def make_tracker(name: str, fitted: FittedTask, **params) -> Tracker:
-    """A new tracker of method ``name`` for a fitted task."""
-    return tracker_class(name)(fitted, **params)
+    """A new tracker of method ``name`` for a fitted task; a variant's parameters come first, ``params`` win."""
+    method, variant = parse_method(name)
+    try:
+        return tracker_class(method)(fitted, **(variant | params))
+    except TypeError as error:
+        raise DataError(f"method {name!r}: {error}") from error
 
 
-__all__ = ["TRACKERS", "Estimate", "Estimates", "Observation", "Tracker", "make_tracker", "tracker_class"]
+__all__ = [
+    "TRACKERS", "Estimate", "Estimates", "Observation", "Tracker", "make_tracker", "parse_method", "tracker_class",
+]

@@ -11,6 +11,9 @@ offline reference that decodes a whole trial at once.
 
 from __future__ import annotations
 
+from collections.abc import Hashable, Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
 from hmmlearn.hmm import CategoricalHMM
 
@@ -19,6 +22,10 @@ from stagetrack.errors import DataError
 from stagetrack.observations import check_observations
 from stagetrack.task import Task
 from stagetrack.trackers.base import Estimate, Observation, Tracker
+from stagetrack.trial import Trial
+
+if TYPE_CHECKING:
+    from stagetrack.observations import InputSource
 
 
 def transition_matrix(n_steps: int, jumps: tuple[float, ...]) -> np.ndarray:
@@ -78,11 +85,30 @@ class HMMFilter(_FixedHMM):
     """Online HMM: the forward filter, p(step_t | observations up to t), and its most probable step.
 
     ``posterior_`` holds the filtered distribution over steps after the latest frame (the start
-    distribution before the first). A soft observation p weighs the emission likelihoods: B @ p.
+    distribution before the first). A soft observation q weighs the emission likelihoods, B @ w.
+    A recognizer's vector is its posterior over the action, not a likelihood: fitted under a soft
+    input source, the tracker measures the recognizer's class prior ``class_prior_`` (its mean
+    output on the task's training trials) and divides it out, ``w = (q / prior) / sum(q / prior)``,
+    so that the null class, which sums every class outside the task, stops dominating. Without
+    that fit (or for hard input) ``w = q``.
     """
 
     name = "hmm"
     state_fields = ("posterior_", "n_frames_")
+
+    @classmethod
+    def input_key(cls, source: InputSource | None) -> Hashable | None:
+        """Soft input: the recognizer, whose class prior the fit measures; hard input: nothing."""
+        return source.key if source is not None and source.soft else None
+
+    def fit(self, trials: Sequence[Trial], validation: Sequence[Trial] = (), source: InputSource | None = None) -> HMMFilter:
+        """Under a soft input source, measure the recognizer's class prior on the task's training trials."""
+        self.class_prior_ = None
+        own = [t for t in trials if t.task.name == self.task.name]
+        if source is not None and source.soft and own:
+            outputs = np.concatenate([source.observations(t) for t in own])
+            self.class_prior_ = (outputs.sum(axis=0) + 1.0) / (len(outputs) + self.task.n_actions)
+        return self
 
     def reset(self) -> None:
         """Start a new trial from the model's start distribution (re-reading the model's parameters)."""
@@ -98,6 +124,10 @@ class HMMFilter(_FixedHMM):
         # A NaN in a soft observation makes the total NaN, which is rejected below.
         observation = self._observation(observation, nan_check=False)
         if isinstance(observation, np.ndarray):
+            prior = getattr(self, "class_prior_", None)
+            if prior is not None:
+                observation = observation / prior
+                observation /= observation.sum()
             likelihood = self._emissions @ observation
         else:
             likelihood = self._likelihood_of_action[observation]

@@ -1,0 +1,166 @@
+"""What an observation says about the step: the evidence model of the hsmm, learned on training trials.
+
+**Hard input.** ``B[s, o] = P(observed action o | true step s)`` is counted on the training trials'
+observations under the run's own input source (the simulated noise at that level, a recognizer's
+outputs), Dirichlet-smoothed and shrunk towards the pooled counts of the steps with the same
+action, so that a rarely seen step borrows from its siblings.
+
+**Runs of errors.** A recognizer's mistakes last seconds, not frames. The model says so: with
+probability ``rho`` a frame repeats the previous frame's observation, otherwise the step emits
+afresh, ``P(o_t | s, o_t-1) = rho [o_t = o_t-1] + (1 - rho) B[s, o_t]``. ``rho`` and ``B`` are fitted
+together by EM on the training trials (there the steps are known; the hidden variable is whether a
+frame repeated or was emitted), so a run of one observation counts about once, and the simulated
+noise, whose errors are independent, gets ``rho`` near 0.
+
+**Soft input.** A recognizer's probability vector q is its posterior over the true action, so
+(the hybrid HMM/network rule) ``q(a) / pi(a)`` is proportional to the likelihood of the frame
+under action a, with ``pi`` the class prior, measured as the mean output on the training trials:
+a class the recognizer favours everywhere, null above all, is then no evidence. With
+``w = (q / pi) / sum(q / pi)``, ``l(s) = sum_a B[s, a] w(a)``, where ``B[s, a]`` is now the share of
+step s's frames whose *labelled* action is a on the training trials. Persistence is fitted by EM as
+for hard input; a frame repeats when its most probable action is the previous frame's. Fed a
+one-hot vector, a tracker fitted on hard input computes exactly its hard likelihood.
+
+**Temper.** The likelihood may be raised to a power ``temper`` (1 unless set): a flatter
+evidence for a recognizer whose errors the persistence model does not capture.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from stagetrack.task import Task
+from stagetrack.trial import Trial
+
+#: Pseudo-count added to every (step, action) cell and to the class prior.
+DIRICHLET = 1.0
+#: Weight, in frames, of the pooled counts of the steps with the same action in a step's emission.
+TIE_FRAMES = 50.0
+#: EM iterations for the persistence model (each a few vector operations over the training frames).
+EM_ITERATIONS = 60
+#: Where EM starts the repeat probability.
+START_PERSISTENCE = 0.5
+_PROBE = np.random.default_rng(20240607)
+
+
+@dataclass(frozen=True)
+class Evidence:
+    """The likelihood of an observation under every step: emissions, class prior, persistence, temper."""
+
+    emission: np.ndarray
+    prior: np.ndarray
+    persistence: float = 0.0
+    temper: float = 1.0
+
+    def with_temper(self, temper: float) -> Evidence:
+        """The same evidence raised to another power."""
+        return replace(self, temper=float(temper))
+
+    def step_likelihoods(self, observations: np.ndarray, repeats: np.ndarray) -> np.ndarray:
+        """``(rows, steps)`` likelihoods of rows of observations: action indices ``(rows,)`` or probabilities ``(rows, K)``.
+
+        ``repeats[i]`` says whether row i's most probable action is that of the frame before it.
+        """
+        if observations.ndim == 1:
+            fresh = self.emission[:, observations].T
+        else:
+            weights = observations / self.prior
+            weights /= weights.sum(axis=1, keepdims=True)
+            fresh = weights @ self.emission.T
+        likelihood = self.persistence * repeats[:, None] + (1.0 - self.persistence) * fresh
+        return likelihood if self.temper == 1.0 else likelihood**self.temper
+
+    def hard_table(self) -> np.ndarray:
+        """``(2, K, steps)``: the likelihood of every action index, after a different (0) or the same (1) action."""
+        actions = np.arange(self.emission.shape[1])
+        return np.stack([self.step_likelihoods(actions, np.full(len(actions), repeat)) for repeat in (False, True)])
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON values."""
+        return {"emission": self.emission.tolist(), "prior": self.prior.tolist(),
+                "persistence": self.persistence, "temper": self.temper}
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> Evidence:
+        """The evidence written by :meth:`to_dict`."""
+        return cls(np.asarray(values["emission"], dtype=float), np.asarray(values["prior"], dtype=float),
+                   float(values["persistence"]), float(values["temper"]))
+
+
+def top_actions(observations: np.ndarray) -> np.ndarray:
+    """The most probable action of every row: the indices themselves for hard input."""
+    return observations if observations.ndim == 1 else observations.argmax(axis=1)
+
+
+def repeated(observations: np.ndarray) -> np.ndarray:
+    """Per frame of one trial: is its most probable action that of the frame before (never at frame 0)."""
+    top = top_actions(observations)
+    return np.r_[False, top[1:] == top[:-1]]
+
+
+def fit_evidence(task: Task, trials: Sequence[Trial], observations: list[np.ndarray]) -> Evidence:
+    """Emissions, class prior and persistence fitted on training trials and their observations.
+
+    ``observations[i]`` are trial i's action indices or probability vectors (one kind for all).
+    Hard: emissions and persistence together by EM. Soft: emissions from the trials' action
+    labels (the recognizer's vector is its posterior over the true action), persistence by EM.
+    """
+    n_actions = task.n_actions
+    frames = np.concatenate([_as_vectors(o, n_actions) for o in observations])
+    steps = np.concatenate([t.steps for t in trials])
+    soft = observations[0].ndim == 2
+    prior = (frames.sum(axis=0) + DIRICHLET) / (len(frames) + n_actions * DIRICHLET)
+    could_repeat = max(len(frames) - len(observations), 1)
+    labelled = _smoothed(task, _step_counts(task, steps, np.eye(n_actions)[np.concatenate([t.actions for t in trials])]))
+    # EM only needs each distinct (step, repeat, observation) once, with its count: a few hundred
+    # rows for hard input or for outputs that are constant over runs, instead of every frame.
+    rows = np.column_stack([steps, np.concatenate([repeated(o) for o in observations]), frames])
+    # Rows are told apart by a random projection (np.unique on whole rows sorts them, ~50x slower).
+    _, first, which = np.unique(rows @ _PROBE.random(rows.shape[1]), return_index=True, return_inverse=True)
+    rows, counts = rows[first], np.bincount(which)
+    true_steps, repeats, frames = rows[:, 0].astype(np.int64), rows[:, 1] > 0, rows[:, 2:] * counts[:, None]
+    weights = rows[:, 2:] / prior
+    weights /= weights.sum(axis=1, keepdims=True)
+    persistence = START_PERSISTENCE
+    emission = labelled if soft else _smoothed(task, _step_counts(task, true_steps, frames))
+    for _ in range(EM_ITERATIONS):
+        fresh = np.einsum("fk,fk->f", weights, emission[true_steps])
+        repeat = np.where(repeats, persistence / (persistence + (1.0 - persistence) * fresh), 0.0)
+        persistence = float(repeat @ counts / could_repeat)
+        if not soft:
+            emission = _smoothed(task, _step_counts(task, true_steps, (1.0 - repeat)[:, None] * frames))
+    return Evidence(emission, prior, persistence)
+
+
+def fixed_evidence(task: Task, p_match: float) -> Evidence:
+    """The paper's untrained evidence: each step shows its action with ``p_match``, the rest uniform; no persistence."""
+    from stagetrack.trackers.hmm import emission_matrix
+
+    uniform = np.full(task.n_actions, 1.0 / task.n_actions)
+    return Evidence(emission_matrix(task.step_actions, task.n_actions, p_match), uniform)
+
+
+def _as_vectors(observations: np.ndarray, n_actions: int) -> np.ndarray:
+    if observations.ndim == 1:
+        return np.eye(n_actions)[observations]
+    return np.asarray(observations, dtype=float)
+
+
+def _step_counts(task: Task, steps: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """(steps, K) sums of the frames' observation vectors by true step."""
+    return np.eye(task.n_steps)[steps].T @ frames
+
+
+def _smoothed(task: Task, counts: np.ndarray) -> np.ndarray:
+    """Rows of P(observation | step): a step's counts plus TIE_FRAMES frames of its action's pooled counts."""
+    actions = task.step_actions
+    pooled = np.zeros_like(counts)
+    for action in np.unique(actions):
+        same = actions == action
+        total = counts[same].sum(axis=0) + DIRICHLET
+        pooled[same] = total / total.sum()
+    return (counts + TIE_FRAMES * pooled) / (counts.sum(axis=1, keepdims=True) + TIE_FRAMES)
