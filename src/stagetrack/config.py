@@ -14,7 +14,9 @@ from stagetrack.task import describe_validation_error
 from stagetrack.trackers import TRACKERS, parse_method
 
 PAPER_METHODS = ["baseline", "baseline-prob", "hmm", "hmm-viterbi", "task-lstm", "action-lstm"]
-TORCH_FREE_METHODS = [m for m in PAPER_METHODS if "lstm" not in m]
+#: Methods beyond the paper that every run includes by default.
+NEW_METHODS = ["hsmm"]
+TORCH_FREE_METHODS = [m for m in PAPER_METHODS + NEW_METHODS if "lstm" not in m]
 
 
 def default_methods() -> list[str]:
@@ -23,7 +25,7 @@ def default_methods() -> list[str]:
         import torch  # noqa: F401
     except ImportError:
         return TORCH_FREE_METHODS
-    return PAPER_METHODS
+    return PAPER_METHODS + NEW_METHODS
 
 
 class BenchConfig(BaseModel):

@@ -7,6 +7,10 @@ Layout::
     results.csv        one row per task, condition and method (stagetrack.reports.summarise)
     table.md/.csv      accuracy and F1 in the paper's layout
     segments.md        edit score, F1@{10,25,50}, start delay, backward jumps
+    forecasts.md/.csv  (trackers with a confidence) time-left errors and calibration
+    ablations.md       (runs with hsmm variants) every variant's F1 beside the full hsmm
+    reliability.png    (trackers with a confidence) accuracy against confidence, per condition
+    f1_vs_lag.png      (runs with lagged hsmm variants) F1 against the fixed lag
     report.md          all of the above with the plots
     fitted/*.json      the step durations fitted on each split's training trials (FittedTask)
     f1_vs_noise.png    (noise runs) F1 against the noise level, per task
@@ -33,6 +37,14 @@ from stagetrack.reports import (
     plot_f1_vs_noise,
     segment_table,
     summarise,
+)
+from stagetrack.reports.forecasts import (
+    ablation_table,
+    forecast_summary,
+    forecast_table,
+    lag_variants,
+    plot_f1_vs_lag,
+    plot_reliability,
 )
 from stagetrack.reports.tables import method_label
 
@@ -68,9 +80,25 @@ def write_run(result: BenchResult, config: BenchConfig, command: str) -> Path:
     table, segments = paper_table(summary), segment_table(summary)
     (out / "table.md").write_text(table + "\n")
     (out / "segments.md").write_text(segments + "\n")
+    sections = _forecast_sections(result, summary, out)
     figures = _plots(result, summary, config, out)
-    (out / "report.md").write_text(_report(config, command, result.notes, table, segments, figures))
+    (out / "report.md").write_text(_report(config, command, result.notes, table, segments, figures, sections))
     return out
+
+
+def _forecast_sections(result: BenchResult, summary, out: Path) -> dict[str, str]:
+    """Write the forecast and ablation tables that apply to the run; their report sections by title."""
+    sections = {}
+    forecasts = forecast_summary(result.per_trial, result.calibration)
+    if not forecasts.empty:
+        forecasts.to_csv(out / "forecasts.csv", index=False)
+        sections["Time left and calibration"] = forecast_table(forecasts)
+        (out / "forecasts.md").write_text(sections["Time left and calibration"] + "\n")
+    ablations = ablation_table(summary)
+    if ablations is not None:
+        sections["hsmm ablations (F1)"] = ablations
+        (out / "ablations.md").write_text(ablations + "\n")
+    return sections
 
 
 def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> list[str]:
@@ -78,6 +106,10 @@ def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> list
     jobs: list[tuple[str, object, tuple]] = []
     if config.kind == "noise":
         jobs.append(("f1_vs_noise.png", plot_f1_vs_noise, (summary,)))
+    if result.calibration:
+        jobs.append(("reliability.png", plot_reliability, (result.calibration,)))
+    if lag_variants(summary):
+        jobs.append(("f1_vs_lag.png", plot_f1_vs_lag, (summary,)))
     tasks = {e.trial.task.name: e.trial.task for e in result.examples.values()}
     online = dict(zip(summary["method"], summary["online"]))
     by_panel: dict[tuple[str, str], dict] = {}
@@ -106,7 +138,10 @@ def _example_conditions(conditions: set[str]) -> set[str]:
     return {min(levels, key=levels.get), "0.3" if "0.3" in levels else max(levels, key=levels.get)}
 
 
-def _report(config: BenchConfig, command: str, notes: list[str], table: str, segments: str, figures: list[str]) -> str:
+def _report(
+    config: BenchConfig, command: str, notes: list[str], table: str, segments: str, figures: list[str],
+    sections: dict[str, str],
+) -> str:
     what = "simulated noisy input" if config.kind == "noise" else f"recognizer outputs ({config.predictions})"
     lines = [
         f"# stagetrack benchmark: {what}",
@@ -126,6 +161,7 @@ def _report(config: BenchConfig, command: str, notes: list[str], table: str, seg
         "",
         segments,
         "",
+        *[line for title, text in sections.items() for line in (f"## {title}", "", text, "")],
         "## Figures",
         "",
         *[f"![{name}]({name})" for name in figures],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import re
 import shlex
 import sys
 from pathlib import Path
@@ -45,8 +46,13 @@ def reports_data_errors(command):
 
 
 def csv_list(text: Optional[str], cast=str) -> Optional[list]:
-    """The items of a comma-separated option value, or None when the option was not given."""
-    return None if text is None else [cast(part.strip()) for part in text.split(",") if part.strip()]
+    """The items of a comma-separated option value, or None when the option was not given.
+
+    Commas inside brackets belong to an item: ``hsmm,hsmm[lag_s=1,skips=false]`` is two methods.
+    """
+    if text is None:
+        return None
+    return [cast(part.strip()) for part in re.split(r",(?![^\[]*\])", text) if part.strip()]
 
 
 def command_line() -> str:

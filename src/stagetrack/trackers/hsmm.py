@@ -45,8 +45,10 @@ FORMAT = "stagetrack-hsmm/1"
 SPREAD_PRIOR_TRIALS = 5.0
 #: Pooled squared coefficient of variation when no step was seen twice.
 FALLBACK_CV2 = 0.3**2
-#: Probability that a step overruns its fitted duration, by a geometric extra of its mean.
+#: Probability that a step overruns its fitted duration, by a geometric extra whose mean is
+#: OVERTIME_SCALE times the step's mean.
 OVERTIME = 0.1
+OVERTIME_SCALE = 1.0
 #: How many trials' worth of the task's pooled skip rate a step's own skip rate is shrunk towards.
 SKIP_PRIOR_TRIALS = 5.0
 #: The fixed evidence of the ablation: the paper's HMM emission.
@@ -106,6 +108,7 @@ class HSMM(Tracker):
         self.lag_frames = int(round(self.lag_s * self.task.fps))
         # A lagged tracker looks ahead of the frame it reports: tables treat it like the offline references.
         self.online = self.lag_frames == 0
+        self.posterior_ = None
 
     def get_params(self) -> dict[str, Any]:
         """The constructor parameters."""
@@ -161,7 +164,8 @@ class HSMM(Tracker):
     def _install(self, durations: dict[str, list[float]], evidence: Evidence) -> None:
         self.chain_ = PhaseChain(
             durations["mean_frames"], durations["std_frames"], durations["skip"],
-            overtime=OVERTIME, max_phases=MAX_PHASES, geometric=self.durations == "geometric",
+            overtime=OVERTIME, overtime_scale=OVERTIME_SCALE, max_phases=MAX_PHASES,
+            geometric=self.durations == "geometric",
         )
         self._set_evidence(evidence)
         self.reset()
@@ -196,6 +200,8 @@ class HSMM(Tracker):
 
     def update(self, observation: Observation) -> int:
         """Fold one frame's observation into the filtered posterior; return the step (``lag_s`` back, if lagged)."""
+        if self.posterior_ is None:
+            self.reset()
         observation = self._observation(observation)
         if type(observation) is not int:
             if observation.min() < 0.0:

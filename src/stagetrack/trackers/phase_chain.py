@@ -4,7 +4,7 @@ A step's duration is modelled by a run of *phases*: the chain stays in a phase w
 ``1 - p`` and moves to the next with ``p``, so the time spent in ``r`` phases is a negative binomial
 whose mean ``r / p`` and variance ``r (1 - p) / p**2`` match the step's fitted duration (``r`` at
 most :data:`MAX_PHASES`). After its last phase a step overruns with probability ``overtime``: one
-more state with a geometric stay of the step's mean duration, which gives the long right tail of
+more state with a geometric stay (of the step's mean duration, or a multiple), which gives the long right tail of
 real step times (a worker who struggles with a leg) without widening the body of the distribution.
 Leaving a step enters the next one, or skips it with its fitted skip probability (at most
 :data:`MAX_SKIPS` in a row); the first step may be skipped at the start; the last step absorbs.
@@ -48,7 +48,8 @@ class PhaseChain:
     ``mean_frames``, ``std_frames``: the duration of every step in frames (the last step's is
     ignored: it absorbs); ``skip[s]``: the probability that step s is left out (``skip[0]``: that a
     trial starts without the leading null step; the last entry is ignored); ``overtime``: the
-    probability that a step overruns; ``geometric=True`` gives every step a single phase with exit
+    probability that a step overruns, by a geometric extra whose mean is ``overtime_scale`` times the
+    step's mean; ``geometric=True`` gives every step a single phase with exit
     probability 1/mean and no overtime (the duration model of a plain HMM).
     """
 
@@ -58,6 +59,7 @@ class PhaseChain:
         std_frames: np.ndarray,
         skip: np.ndarray,
         overtime: float,
+        overtime_scale: float = 1.0,
         max_phases: int = MAX_PHASES,
         geometric: bool = False,
     ) -> None:
@@ -80,7 +82,7 @@ class PhaseChain:
         self.n_states = int(sizes.sum())
         self.step_of_state = np.repeat(np.arange(n_steps), sizes)
         skip = np.clip(np.asarray(skip, dtype=float), 0.0, 1.0)
-        self._build(mean_frames, skip, overtime)
+        self._build(mean_frames * overtime_scale, skip, overtime)
         self.start = np.zeros(self.n_states)
         for step, probability in self._entries(-1, skip):
             self.start[self.first_state[step]] += probability
@@ -103,7 +105,7 @@ class PhaseChain:
                 break
         return entries
 
-    def _build(self, mean_frames: np.ndarray, skip: np.ndarray, overtime: float) -> None:
+    def _build(self, overtime_frames: np.ndarray, skip: np.ndarray, overtime: float) -> None:
         """The transitions in three parts: stay in a state, advance to the next state of the step, exit the step.
 
         ``stay[i]`` and ``advance[i]`` (to state i + 1, within the step: the next phase or the
@@ -121,7 +123,7 @@ class PhaseChain:
             leaving = [(body[-1], p * (1.0 - overtime))]
             if overtime > 0:
                 tail = first + r
-                tail_exit = 1.0 / max(mean_frames[step], 1.0)
+                tail_exit = 1.0 / max(overtime_frames[step], 1.0)
                 self.advance[body[-1]] = p * overtime
                 self.stay[tail] = 1.0 - tail_exit
                 leaving.append((tail, tail_exit))
@@ -215,20 +217,20 @@ class PhaseChain:
             alphas[t] = alpha
         return alphas
 
-    def lag_messages(self, likelihoods: np.ndarray, lag: int, frames: np.ndarray | None = None) -> np.ndarray:
+    def lag_messages(self, step_likelihoods: np.ndarray, lag: int, frames: np.ndarray | None = None) -> np.ndarray:
         """Backward messages over the next ``lag`` frames: row k ∝ p(o[t+1 .. t+lag] | state at t), t = frames[k].
 
-        ``likelihoods`` are the per-state likelihoods of consecutive frames; frames past the end of
-        the array are simply absent (near the end a message covers fewer frames). Times a filtered
-        distribution, a message gives the fixed-lag smoothed distribution of frame t.
+        ``step_likelihoods`` are the per-step likelihoods of consecutive frames ``(frames, steps)``;
+        frames past its end are absent (near the end a message covers fewer frames). Times a
+        filtered distribution, a message gives the fixed-lag smoothed distribution of frame t.
         """
-        frames = np.arange(len(likelihoods)) if frames is None else np.asarray(frames)
+        frames = np.arange(len(step_likelihoods)) if frames is None else np.asarray(frames)
         beta = np.ones((len(frames), self.n_states))
         for k in range(lag, 0, -1):
-            rows = frames + k < len(likelihoods)
+            rows = frames + k < len(step_likelihoods)
             if not rows.any():
                 continue
-            message = self.backward(likelihoods[frames[rows] + k] * beta[rows])
+            message = self.backward(step_likelihoods[frames[rows] + k][:, self.step_of_state] * beta[rows])
             beta[rows] = message / message.max(axis=1, keepdims=True)
         return beta
 

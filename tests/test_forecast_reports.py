@@ -1,0 +1,67 @@
+"""Forecast and ablation report pieces, and a whole run with hsmm variants on synthetic trials."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from stagetrack.cli import app
+from stagetrack.cli.common import csv_list
+from stagetrack.config import load_config
+from stagetrack.errors import DataError
+from stagetrack.reports.forecasts import ablation_table, lag_variants
+from stagetrack.trackers import parse_method
+
+METHODS = "baseline,hmm-viterbi,hsmm,hsmm[lag_s=0.5],hsmm[lag_s=1],hsmm[durations=geometric,skips=false]"
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("hsmm-run")
+    result = CliRunner().invoke(app, ["bench", "noise", "--methods", METHODS, "--tasks", "lack_side_table",
+                                      "--noise", "0,0.3", "--seeds", "1", "--out", str(out), "--jobs", "1"])
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_method_variants_parse_and_survive_the_command_line():
+    assert parse_method("hsmm[lag_s=0.5, skips=false]") == ("hsmm", {"lag_s": 0.5, "skips": False})
+    assert parse_method("baseline") == ("baseline", {})
+    assert csv_list(METHODS)[-1] == "hsmm[durations=geometric,skips=false]"
+    assert load_config(None, methods=csv_list(METHODS)).methods == csv_list(METHODS)
+    with pytest.raises(DataError, match="unknown method 'magic'"):
+        parse_method("magic[x=1]")
+    with pytest.raises(DataError, match="unknown methods"):
+        load_config(None, methods=["hsmm[", "baseline"])
+
+
+def test_a_run_with_hsmm_variants_writes_forecasts_ablations_and_the_lag_curve(run):
+    for name in ("forecasts.md", "forecasts.csv", "ablations.md", "reliability.png", "f1_vs_lag.png"):
+        assert (run / name).stat().st_size > 0, name
+    report = (run / "report.md").read_text()
+    assert "## Time left and calibration" in report and "## hsmm ablations (F1)" in report
+    forecasts = pd.read_csv(run / "forecasts.csv")
+    online = forecasts[forecasts["method"] == "hsmm"]
+    assert (online["step_left_mae_s"] > 0).all() and online["ece"].between(0, 100).all()
+    # Lagged variants report no forecasts, and tables treat them as not online.
+    lagged = forecasts[forecasts["method"] == "hsmm[lag_s=1]"]
+    assert lagged["step_left_mae_s"].isna().all() and not lagged["online"].any()
+    table = (run / "table.md").read_text()
+    assert "hsmm[lag_s=1] (offline)" in table and "| hsmm |" in table
+
+
+def test_the_ablation_table_compares_every_variant_with_the_full_model(run):
+    summary = pd.read_csv(run / "results.csv")
+    assert lag_variants(summary) == {"hsmm": 0.0, "hsmm[lag_s=0.5]": 0.5, "hsmm[lag_s=1]": 1.0}
+    table = ablation_table(summary)
+    full = summary.query("method == 'hsmm' and condition == 0.3")["f1"].iloc[0]
+    geometric = summary.query("method == 'hsmm[durations=geometric,skips=false]' and condition == 0.3")["f1"].iloc[0]
+    assert f"| hsmm[durations=geometric,skips=false] | {geometric:.1f} | {geometric:.1f} | {geometric - full:+.1f} |" in table
+    assert ablation_table(summary[summary["method"] == "baseline"]) is None
+
+
+def test_per_trial_scores_carry_the_forecast_columns(run):
+    per_trial = pd.read_csv(run / "per_trial.csv")
+    assert per_trial.loc[per_trial["method"] == "baseline", ["step_left_mae_s", "ece"]].isna().all().all()
+    hsmm = per_trial[per_trial["method"] == "hsmm"]
+    assert np.isfinite(hsmm[["step_left_mae_s", "task_left_mae_s", "ece"]].to_numpy()).all()

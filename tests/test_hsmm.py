@@ -1,0 +1,318 @@
+"""The hsmm: its filter against brute force over step paths, forecasts with known answers, lag, stability, saving."""
+
+import itertools
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import nbinom
+
+from stagetrack.durations import fit_durations
+from stagetrack.errors import DataError
+from stagetrack.observations import SimulatedNoise, add_noise
+from stagetrack.task import Task
+from stagetrack.trackers import make_tracker
+from stagetrack.trackers.hsmm import HSMM, OVERTIME, OVERTIME_SCALE, StreamBank
+from stagetrack.trackers.phase_chain import MAX_SKIPS
+from stagetrack.trial import make_trial
+
+# Four steps at 2 fps: a step lasts a few frames, so every step path of a short trial can be listed.
+TINY = Task(name="tiny", fps=2, actions={0: "null", 1: "a", 2: "b"}, steps=[0, 1, 2, 0])
+
+
+def tiny_trials(n: int, seed: int = 0) -> list:
+    """Trials of 1-4 frames per step; every fourth skips step 1, every fifth starts without the null step."""
+    rng = np.random.default_rng(seed)
+    trials = []
+    for i in range(n):
+        lengths = rng.integers(1, 5, TINY.n_steps)
+        lengths[1] *= i % 4 != 3
+        lengths[0] *= i % 5 != 4
+        trials.append(make_trial(TINY, f"tiny-{i}", np.repeat(TINY.step_actions, lengths), TINY.fps))
+    return trials
+
+
+TRIALS = tiny_trials(20)
+FITTED = fit_durations(TINY, TRIALS)
+NOISY = SimulatedNoise(0.3, seed=1)
+
+
+class Runs:
+    """An input source whose errors come in runs of five frames (a recognizer's kind), hard or soft."""
+
+    label = "runs"
+
+    def __init__(self, soft: bool = False) -> None:
+        self.soft, self.key = soft, ("runs", soft)
+
+    def observations(self, trial):
+        rng = np.random.default_rng(len(trial.name) + trial.n_frames)
+        wrong = np.repeat(rng.random(trial.n_frames // 5 + 1) < 0.3, 5)[: trial.n_frames]
+        actions = np.where(wrong, (trial.ideal_actions + 1) % TINY.n_actions, trial.ideal_actions)
+        return 0.6 * np.eye(TINY.n_actions)[actions] + 0.4 * rng.dirichlet(np.ones(TINY.n_actions)) if self.soft else actions
+
+
+def fitted_hsmm(source=NOISY, **params) -> HSMM:
+    return make_tracker("hsmm", FITTED, **params).fit(TRIALS, source=source)
+
+
+# -- brute force: the semi-Markov model written out over step paths ---------------------------------
+
+
+def duration_pmf(tracker: HSMM, step: int, n_max: int) -> np.ndarray:
+    """P(a visit to ``step`` lasts d frames), d = 0..n_max: negative binomial, plus a geometric overtime."""
+    r, p = tracker.chain_.phases[step], tracker.chain_.exit[step]
+    d = np.arange(n_max + 1)
+    body = nbinom.pmf(d - r, r, p)
+    tail_exit = 1.0 / max(OVERTIME_SCALE * tracker.durations_["mean_frames"][step], 1.0)
+    extra = np.r_[0.0, tail_exit * (1 - tail_exit) ** np.arange(n_max)]
+    overrun = np.convolve(body, extra)[: n_max + 1]
+    return (1 - OVERTIME) * body + OVERTIME * overrun
+
+
+def entry_probability(skip: list[float], last: int, before: int, after: int) -> float:
+    """P(the step entered after leaving ``before`` (-1: at the start) is ``after``)."""
+    skipped = range(before + 1, after)
+    if after <= before or len(skipped) > MAX_SKIPS:
+        return 0.0
+    probability = math.prod(skip[s] for s in skipped)
+    can_be_skipped = after < last and len(skipped) < MAX_SKIPS
+    return probability * ((1 - skip[after]) if can_be_skipped else 1.0)
+
+
+def path_probability(tracker: HSMM, path: tuple, likelihood: np.ndarray) -> float:
+    """Joint probability of a step path (one step per frame) and the observations so far."""
+    last = tracker.task.n_steps - 1
+    skip = tracker.durations_["skip"]
+    runs = [(step, len(list(group))) for step, group in itertools.groupby(path)]
+    probability = entry_probability(skip, last, -1, runs[0][0])
+    for (step, length), (following, _) in zip(runs, runs[1:]):
+        probability *= duration_pmf(tracker, step, length)[length] * entry_probability(skip, last, step, following)
+    step, length = runs[-1]
+    if step != last:
+        probability *= 1.0 - duration_pmf(tracker, step, length)[:length].sum()
+    return probability * np.prod(likelihood[np.arange(len(path)), list(path)])
+
+
+def brute_force_posteriors(tracker: HSMM, observations: np.ndarray, lag: int = 0) -> np.ndarray:
+    """P(step at t | observations up to t + lag) for every frame t, by listing every monotone step path."""
+    evidence = tracker.evidence_
+    top = observations if observations.ndim == 1 else observations.argmax(axis=1)
+    repeats = np.r_[False, top[1:] == top[:-1]]
+    if observations.ndim == 1:
+        fresh = evidence.emission[:, observations].T
+    else:
+        weights = observations / evidence.prior
+        fresh = (weights / weights.sum(axis=1, keepdims=True)) @ evidence.emission.T
+    likelihood = evidence.persistence * repeats[:, None] + (1 - evidence.persistence) * fresh
+    n_steps, n = tracker.task.n_steps, len(observations)
+    posteriors = np.zeros((n, n_steps))
+    for t in range(n):
+        horizon = min(t + lag, n - 1) + 1
+        for path in itertools.combinations_with_replacement(range(n_steps), horizon):
+            posteriors[t, path[t]] += path_probability(tracker, path, likelihood[:horizon])
+        posteriors[t] /= posteriors[t].sum()
+    return posteriors
+
+
+@pytest.mark.parametrize("source", [NOISY, Runs(), Runs(soft=True)], ids=["independent", "runs", "soft-runs"])
+def test_the_filter_equals_brute_force_over_every_step_path(source):
+    tracker = fitted_hsmm(source)
+    assert (tracker.chain_.phases[:-1] > 1).any() and 0 < min(tracker.durations_["skip"][:-1])
+    observations = source.observations(TRIALS[3])[:9]
+    expected = brute_force_posteriors(tracker, observations)
+    tracker.reset()
+    for t, observation in enumerate(observations):
+        tracker.update(observation if source.soft else int(observation))
+        np.testing.assert_allclose(tracker.chain_.step_probabilities(tracker.posterior_), expected[t], atol=1e-9)
+
+
+def test_fixed_lag_smoothing_equals_brute_force():
+    lag = 3
+    tracker = fitted_hsmm(lag_s=lag / TINY.fps)
+    observations = add_noise(TRIALS[6].ideal_actions, TINY.n_actions, 0.3, np.random.default_rng(6))[:8]
+    expected = brute_force_posteriors(tracker, observations, lag)
+    estimates = tracker.predict_estimates(observations)
+    np.testing.assert_array_equal(estimates.steps, expected.argmax(axis=1))
+    np.testing.assert_allclose(estimates.confidence, expected.max(axis=1), atol=1e-9)
+    # Online, the update at frame t reports frame t - lag, smoothed with the frames up to t.
+    tracker.reset()
+    reported = [tracker.update(int(o)) for o in observations]
+    np.testing.assert_array_equal(reported[lag:], estimates.steps[: len(observations) - lag])
+    assert not tracker.online and np.isnan(estimates.step_remaining_s).all()
+
+
+# -- forecasts ----------------------------------------------------------------------------------------
+
+
+def test_remaining_times_have_the_closed_form_answer_of_memoryless_steps():
+    # Geometric durations forget the time already spent: the time left in a step is always its
+    # mean, and the task's is the sum of the means of the step and of every later core step.
+    tracker = fitted_hsmm(durations="geometric", skips=False)
+    mean_s = np.asarray(tracker.durations_["mean_frames"]) / TINY.fps
+    uniform = np.full(TINY.n_actions, 1.0 / TINY.n_actions)
+    tracker.reset()
+    tracker.update(uniform)
+    estimate = tracker.estimate()
+    assert estimate.step == 0 and estimate.confidence == pytest.approx(1.0)
+    assert estimate.step_remaining_s == pytest.approx(mean_s[0])
+    assert estimate.task_remaining_s == pytest.approx(mean_s[:-1].sum())
+    np.testing.assert_allclose(estimate.step_starts_s, np.cumsum(mean_s[:-1]))
+
+
+def test_time_left_at_a_step_start_is_the_fitted_mean_plus_the_expected_overtime():
+    tracker = fitted_hsmm(skips=False)
+    chain = tracker.chain_
+    mean = np.asarray(tracker.durations_["mean_frames"])
+    # A negative binomial of r phases with exit p has mean r / p; the overtime adds its share.
+    expected = chain.phases / chain.exit + OVERTIME * OVERTIME_SCALE * mean
+    np.testing.assert_allclose(chain.frames_to_step_end[chain.first_state[:-1]], expected[:-1])
+    np.testing.assert_allclose(chain.phases[:-1] / chain.exit[:-1], mean[:-1])
+
+
+def test_estimates_in_the_last_step_and_arrays_agree_with_the_online_estimates():
+    tracker = fitted_hsmm()
+    observations = NOISY.observations(TRIALS[0])
+    estimates = tracker.predict_estimates(observations)
+    tracker.reset()
+    for t, observation in enumerate(observations):
+        tracker.update(int(observation))
+        e = tracker.estimate()
+        assert e.step == estimates.steps[t]
+        assert e.confidence == pytest.approx(estimates.confidence[t])
+        assert e.task_remaining_s == pytest.approx(estimates.task_remaining_s[t])
+        if e.step == TINY.n_steps - 1:
+            assert e.step_remaining_s is None and e.step_starts_s == ()
+        else:
+            assert e.step_remaining_s == pytest.approx(estimates.step_remaining_s[t])
+            assert len(e.step_starts_s) == TINY.n_steps - 1 - e.step
+            assert np.all(np.diff(e.step_starts_s) > 0) and e.step_starts_s[0] == pytest.approx(e.step_remaining_s)
+        json.dumps(e.to_dict())
+
+
+def test_forecasts_do_not_depend_on_later_frames():
+    tracker = fitted_hsmm()
+    observations = NOISY.observations(TRIALS[1])
+    changed = observations.copy()
+    cut = len(observations) // 2
+    changed[cut:] = (changed[cut:] + 1) % TINY.n_actions
+    original, altered = tracker.predict_estimates(observations), tracker.predict_estimates(changed)
+    for field in ("steps", "confidence", "step_remaining_s", "task_remaining_s"):
+        np.testing.assert_array_equal(getattr(altered, field)[:cut], getattr(original, field)[:cut])
+
+
+# -- long trials, soft input, many streams --------------------------------------------------------------
+
+
+def test_a_one_hour_trial_stays_normalised_and_on_track():
+    task = Task(name="hour", fps=30, actions={0: "null", 1: "a", 2: "b"}, steps=[0, 1, 2, 1, 0])
+    rng = np.random.default_rng(3)
+    minutes = [[2, 20, 15, 20, 3], [3, 18, 17, 19, 3], [1, 21, 16, 18, 4]]
+    trials = [make_trial(task, f"hour-{i}", np.repeat(task.step_actions, np.multiply(m, 1800)), task.fps)
+              for i, m in enumerate(minutes)]
+    test = trials[2]
+    assert test.n_frames >= 3600 * 30
+    tracker = make_tracker("hsmm", fit_durations(task, trials[:2])).fit(trials[:2], source=SimulatedNoise(0.3))
+    estimates = tracker.predict_estimates(SimulatedNoise(0.3, seed=rng.integers(100)).observations(test))
+    assert np.isfinite(estimates.confidence).all() and np.isfinite(estimates.task_remaining_s).all()
+    assert np.mean(estimates.steps == test.steps) > 0.99
+
+
+def test_one_hot_soft_input_equals_hard_input_and_negative_probabilities_are_rejected():
+    tracker = fitted_hsmm()
+    observations = NOISY.observations(TRIALS[2])
+    np.testing.assert_array_equal(tracker.predict(np.eye(TINY.n_actions)[observations]), tracker.predict(observations))
+    tracker.reset()
+    with pytest.raises(DataError, match="negative"):
+        tracker.update(np.array([1.5, -0.5, 0.0]))
+
+
+def test_the_stream_bank_runs_the_same_maths_as_single_trackers():
+    tracker = fitted_hsmm()
+    n_frames = min(t.n_frames for t in TRIALS[:5])
+    streams = [NOISY.observations(t)[:n_frames] for t in TRIALS[:5]]
+    bank = StreamBank(tracker, len(streams))
+    together = np.stack([bank.update(np.array(frame)) for frame in zip(*streams)], axis=1)
+    for row, observations in zip(together, streams):
+        np.testing.assert_array_equal(row, tracker.predict(observations))
+    soft = np.stack([np.eye(TINY.n_actions)[o] * 0.8 + 0.2 / TINY.n_actions for o in streams], axis=1)
+    bank.reset()
+    together = np.stack([bank.update(frame) for frame in soft], axis=1)
+    for row, k in zip(together, range(len(streams))):
+        np.testing.assert_array_equal(row, tracker.predict(soft[:, k]))
+
+
+@pytest.mark.parametrize(
+    ("observations", "message"),
+    [(np.array([0, 3]), "action indices must lie in 0..2"), (np.zeros((2, 2)), "expected \\(2,\\) action indices"),
+     (np.full((2, 3), np.nan), "finite and non-negative")],
+)
+def test_the_stream_bank_rejects_bad_frames(observations, message):
+    with pytest.raises(DataError, match=message):
+        StreamBank(fitted_hsmm(), 2).update(observations)
+
+
+# -- fitting, saving, parameters ------------------------------------------------------------------------
+
+
+def test_persistence_is_near_zero_for_independent_noise_and_high_for_runs_of_errors():
+    assert fitted_hsmm().evidence_.persistence < 0.1
+    long_trials = [make_trial(TINY, f"long-{i}", np.repeat(TINY.step_actions, [20, 40, 40, 20]), TINY.fps) for i in range(4)]
+    for soft in (False, True):
+        tracker = make_tracker("hsmm", fit_durations(TINY, long_trials)).fit(long_trials, source=Runs(soft))
+        assert tracker.evidence_.persistence > 0.6
+
+
+def test_fitted_parameters_round_trip_through_save_and_load(tmp_path):
+    tracker = fitted_hsmm(skips=False, temper=0.5)
+    path = tracker.save(tmp_path / "model.json")
+    loaded = HSMM.load(path, FITTED)
+    assert loaded.get_params() == tracker.get_params() and loaded.trained_on_ == tracker.trained_on_
+    np.testing.assert_allclose(loaded.evidence_.emission, tracker.evidence_.emission)
+    assert loaded.evidence_.persistence == tracker.evidence_.persistence
+    observations = NOISY.observations(TRIALS[4])
+    for field in ("steps", "confidence", "step_remaining_s", "task_remaining_s"):
+        np.testing.assert_array_equal(getattr(loaded.predict_estimates(observations), field),
+                                      getattr(tracker.predict_estimates(observations), field))
+
+
+def test_loading_a_bad_file_gives_one_clear_line(tmp_path):
+    path = tmp_path / "bad.json"
+    with pytest.raises(DataError, match="cannot read saved hsmm"):
+        HSMM.load(path, FITTED)
+    path.write_text("{not json")
+    with pytest.raises(DataError, match="not a saved hsmm"):
+        HSMM.load(path, FITTED)
+    document = json.loads(fitted_hsmm().save(tmp_path / "good.json").read_text())
+    path.write_text(json.dumps(document | {"task": "other"}))
+    with pytest.raises(DataError, match="field 'task' is 'other', expected 'tiny'"):
+        HSMM.load(path, FITTED)
+    del document["evidence"]
+    path.write_text(json.dumps(document))
+    with pytest.raises(DataError, match="incomplete or malformed"):
+        HSMM.load(path, FITTED)
+
+
+@pytest.mark.parametrize(
+    ("method", "params", "message"),
+    [
+        ("hsmm", {"durations": "weibull"}, "'durations' must be one of 'fitted', 'geometric', got 'weibull'"),
+        ("hsmm", {"evidence": "magic"}, "'evidence' must be one of"),
+        ("hsmm", {"skips": "yes"}, "'skips' must be true or false"),
+        ("hsmm", {"lag_s": -1}, "'lag_s' must be a number of seconds >= 0"),
+        ("hsmm", {"temper": 0}, "'temper' must lie in \\(0, 1\\]"),
+        ("hsmm[colour=red]", {}, "unexpected keyword argument 'colour'"),
+        ("hsmm[lag_s]", {}, "expected parameters as name=value"),
+    ],
+)
+def test_bad_parameters_give_one_clear_line(method, params, message):
+    with pytest.raises(DataError, match=message):
+        make_tracker(method, FITTED, **params)
+
+
+def test_an_unfitted_tracker_says_so():
+    with pytest.raises(DataError, match="not fitted yet"):
+        make_tracker("hsmm", FITTED).update(0)
+    with pytest.raises(DataError, match="no training trials of task 'tiny'"):
+        make_tracker("hsmm", FITTED).fit([])
