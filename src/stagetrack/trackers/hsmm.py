@@ -377,9 +377,13 @@ class StreamBank:
 
     ``update(observations)`` takes one frame of every stream, ``(n_streams,)`` action indices or
     ``(n_streams, n_actions)`` probabilities, and returns every stream's step; the maths is the
-    tracker's own, with one row per stream (``posterior_`` holds a row per stream). The bank does
-    not lag: ``tracker.lag_s`` must be 0.
+    tracker's own (its chain and evidence), with one row per stream in ``posterior_``. The bank
+    computes in float32, half the memory traffic of the tracker's float64, so a stream's step can
+    differ from a lone tracker's only where two steps are equally probable to seven digits. It
+    does not lag: ``tracker.lag_s`` must be 0.
     """
+
+    dtype = np.float32
 
     def __init__(self, tracker: HSMM, n_streams: int) -> None:
         if tracker.lag_frames:
@@ -390,6 +394,11 @@ class StreamBank:
             raise DataError(f"hsmm stream bank: n_streams must be at least 1, got {n_streams}")
         self.tracker = tracker
         self.n_streams = int(n_streams)
+        self._chain = tracker.chain_.astype(self.dtype)
+        self._table = tracker._table.astype(self.dtype).reshape(-1, self._chain.n_states)
+        shape = (self.n_streams, self._chain.n_states)
+        self._buffers = (np.empty(shape, self.dtype), np.empty(shape, self.dtype))
+        self._likelihood = np.empty(shape, self.dtype)
         self.reset()
 
     def reset(self) -> None:
@@ -399,19 +408,20 @@ class StreamBank:
 
     def update(self, observations: np.ndarray) -> np.ndarray:
         """One frame of every stream; returns each stream's most probable step ``(n_streams,)``."""
-        tracker, chain = self.tracker, self.tracker.chain_
         observations = self._checked(np.asarray(observations))
         top = top_actions(observations)
         repeats = top == self.previous_
         if observations.ndim == 1:
-            likelihoods = tracker._table[repeats.astype(np.int64), observations]
+            # Rows of the (repeat, action) table: repeat * n_actions + action.
+            np.take(self._table, repeats * self.tracker.task.n_actions + observations, axis=0, out=self._likelihood)
         else:
-            likelihoods = tracker._step_likelihoods(observations, repeats)[:, chain.step_of_state]
-        posterior, total = chain.filter_step(self.posterior_, likelihoods)
+            self._likelihood[:] = self.tracker._step_likelihoods(observations, repeats)[:, self._chain.step_of_state]
+        out = self._buffers[1] if self.posterior_ is self._buffers[0] else self._buffers[0]
+        posterior, total = self._chain.filter_step(self.posterior_, self._likelihood, out=out)
         if not (total > 0.0).all():
             raise DataError(f"hsmm stream bank: stream {int(np.flatnonzero(~(total[:, 0] > 0))[0])}'s observation has no probability")
         self.posterior_, self.previous_ = posterior, top
-        return chain.step_probabilities(posterior).argmax(axis=1)
+        return self._chain.step_probabilities(posterior).argmax(axis=1)
 
     def _checked(self, observations: np.ndarray) -> np.ndarray:
         n, k = self.n_streams, self.tracker.task.n_actions

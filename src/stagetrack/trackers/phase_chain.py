@@ -18,6 +18,8 @@ form from linear systems solved once per chain.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import splu
@@ -182,9 +184,12 @@ class PhaseChain:
 
     # -- filtering ---------------------------------------------------------------------------------
 
-    def forward(self, alpha: np.ndarray) -> np.ndarray:
-        """One frame of the chain: the distribution over states after a transition (per row of a 2-d array)."""
-        moved = alpha * self.stay
+    def forward(self, alpha: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """One frame of the chain: the distribution over states after a transition (per row of a 2-d array).
+
+        ``out``, if given, receives the result (it must not be ``alpha``).
+        """
+        moved = np.multiply(alpha, self.stay, out=out)
         moved[..., 1:] += alpha[..., :-1] * self.advance[:-1]
         moved[..., self.first_state] += alpha[..., self.exit_states] @ self.exit_matrix
         return moved
@@ -196,26 +201,29 @@ class PhaseChain:
         moved[..., self.exit_states] += beta[..., self.first_state] @ self.exit_matrix.T
         return moved
 
-    def filter_step(self, alpha: np.ndarray | None, likelihood: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def filter_step(
+        self, alpha: np.ndarray | None, likelihood: np.ndarray, out: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The filtered distribution after one more frame, and the normaliser (per row).
 
-        ``alpha`` None starts a trial from the start distribution. Normalising every frame keeps
-        the numbers in range however long the trial.
+        ``alpha`` None starts a trial from the start distribution; ``out`` (not ``alpha``)
+        receives the result. Normalising every frame keeps the numbers in range however long the
+        trial.
         """
-        prior = self.start if alpha is None else self.forward(alpha)
-        joint = prior * likelihood
+        joint = np.multiply(self.start, likelihood, out=out) if alpha is None else self.forward(alpha, out)
+        if alpha is not None:
+            joint *= likelihood
         total = joint.sum(axis=-1, keepdims=True)
         with np.errstate(invalid="ignore", divide="ignore"):
-            return joint / total, total
+            joint /= total
+        return joint, total
 
-    def filter(self, likelihoods: np.ndarray) -> np.ndarray:
-        """Filtered distributions of every frame of a trial, ``(frames, states)``, from the start."""
-        alphas = np.empty_like(likelihoods)
-        alpha = None
-        for t, likelihood in enumerate(likelihoods):
-            alpha, _ = self.filter_step(alpha, likelihood)
-            alphas[t] = alpha
-        return alphas
+    def astype(self, dtype: type) -> PhaseChain:
+        """The same chain computing in another float type (a bank of many streams runs in float32)."""
+        chain = copy.copy(self)
+        for name in ("stay", "advance", "exit_matrix", "start"):
+            setattr(chain, name, getattr(self, name).astype(dtype))
+        return chain
 
     def lag_messages(self, step_likelihoods: np.ndarray, lag: int, frames: np.ndarray | None = None) -> np.ndarray:
         """Backward messages over the next ``lag`` frames: row k ∝ p(o[t+1 .. t+lag] | state at t), t = frames[k].

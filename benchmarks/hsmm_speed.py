@@ -1,0 +1,83 @@
+"""Update rate of the hsmm on one core: one stream frame by frame, and a bank of many streams at once.
+
+    python benchmarks/hsmm_speed.py [--task ha4m_gear_train] [--frames 100000] [--streams 1000 10000]
+                                    [--bank-frames 200]
+
+Targets (issue #6): >= 5,000 frames/s for one stream of the HA4M task, >= 200,000 frame-updates/s
+for a bank of streams (a factory of thousands of stations on one machine). The tracker is fitted
+on synthetic trials drawn from the task's calibrated profile (so the chain has its real size: the
+HA4M task's tight step durations take the most phases), and fed their noisy actions as in
+``speed.py`` (10 % of frames replaced), hard and soft; the bank gives every stream its own offset
+into that input. Prints a Markdown table and the command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from speed import frames_per_second, long_input
+from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
+from stagetrack.durations import fit_durations
+from stagetrack.trackers import make_tracker
+from stagetrack.trackers.hsmm import StreamBank
+
+N_TRAINING_TRIALS = 10
+
+
+def bank_rate(bank: StreamBank, frames: np.ndarray) -> float:
+    """Frame-updates per second of a bank fed ``frames`` (frames, streams[, actions]) from a reset."""
+    bank.reset()
+    start = time.perf_counter()
+    for frame in frames:
+        bank.update(frame)
+    return frames.shape[0] * frames.shape[1] / (time.perf_counter() - start)
+
+
+def bank_input(observations: np.ndarray, n_streams: int, n_frames: int, rng: np.random.Generator) -> np.ndarray:
+    """``(n_frames, n_streams, ...)``: stream k reads the input from its own random offset on."""
+    offsets = rng.integers(0, len(observations) - n_frames, n_streams)
+    return np.stack([observations[o : o + n_frames] for o in offsets], axis=1)
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="ha4m_gear_train", choices=sorted(builtin_profiles()), help="built-in task")
+    parser.add_argument("--frames", type=int, default=100_000, help="frames of input for one stream")
+    parser.add_argument("--streams", type=int, nargs="+", default=[1000, 10000], help="bank sizes")
+    parser.add_argument("--bank-frames", type=int, default=200, help="frames per stream in a bank run")
+    parser.add_argument("--seed", type=int, default=0)
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Time one stream and each bank size, hard and soft, and print the table."""
+    args = parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    trials = synthetic_trials(builtin_profiles()[args.task], N_TRAINING_TRIALS, args.seed)
+    task = trials[0].task
+    tracker = make_tracker("hsmm", fit_durations(task, trials)).fit(trials)
+    inputs = long_input(trials, args.frames, rng)
+    rows = []
+    with threadpool_limits(1):
+        for kind, trial_inputs in inputs.items():
+            rows.append(("one stream, frame by frame", kind, frames_per_second(tracker, trial_inputs)))
+        for n_streams in args.streams:
+            for kind, trial_inputs in inputs.items():
+                flat = np.concatenate([np.asarray(o) for o in trial_inputs])
+                frames = bank_input(flat, n_streams, args.bank_frames, rng)
+                rows.append((f"bank of {n_streams:,} streams", kind, bank_rate(StreamBank(tracker, n_streams), frames)))
+    print(f"{task.name}: {task.n_steps} steps, {tracker.chain_.n_states} states, {task.n_actions} actions, one thread\n")
+    print("| hsmm | input | frame-updates/s |\n| --- | --- | ---: |")
+    for what, kind, rate in rows:
+        print(f"| {what} | {kind} | {rate:,.0f} |")
+    print(f"\ncommand: {shlex.join(['python', *sys.argv])}")
+
+
+if __name__ == "__main__":
+    main()
