@@ -36,7 +36,7 @@ def test_method_variants_parse_and_survive_the_command_line():
 
 
 def test_a_run_with_hsmm_variants_writes_forecasts_ablations_and_the_lag_curve(run):
-    for name in ("forecasts.md", "forecasts.csv", "ablations.md", "reliability.png", "f1_vs_lag.png"):
+    for name in ("forecasts.md", "forecasts.csv", "ablations.md", "errors.md", "reliability.png", "f1_vs_lag.png"):
         assert (run / name).stat().st_size > 0, name
     report = (run / "report.md").read_text()
     assert "## Time left and calibration" in report and "## hsmm ablations (F1)" in report
@@ -65,3 +65,17 @@ def test_per_trial_scores_carry_the_forecast_columns(run):
     assert per_trial.loc[per_trial["method"] == "baseline", ["step_left_mae_s", "ece"]].isna().all().all()
     hsmm = per_trial[per_trial["method"] == "hsmm"]
     assert np.isfinite(hsmm[["step_left_mae_s", "task_left_mae_s", "ece"]].to_numpy()).all()
+
+
+def test_the_error_table_names_the_weakest_steps_and_confusions():
+    from stagetrack.reports.errors import error_table
+    from stagetrack.task import load_task
+
+    task = load_task("lack_side_table")
+    matrix = np.diag(np.full(task.n_steps, 10.0))
+    matrix[4, 6] = 10.0  # step 4 reported as step 6 half the time: the tracker ran ahead
+    table = error_table({("lack_side_table", "0.3", "hsmm"): matrix}, {task.name: task}, "hsmm")
+    row = table.splitlines()[2]
+    assert "| Lack Side Table | 0.3 | 0.0 / 8.3 |" in row
+    assert "4: spin leg (67)" in row and "4 → 6: 50 %" in row
+    assert error_table({}, {}, "hsmm") is None

@@ -13,6 +13,7 @@ from stagetrack.errors import DataError
 from stagetrack.observations import SimulatedNoise, add_noise
 from stagetrack.task import Task
 from stagetrack.trackers import make_tracker
+from stagetrack.trackers.evidence import fit_evidence
 from stagetrack.trackers.hsmm import HSMM, OVERTIME, OVERTIME_SCALE, StreamBank
 from stagetrack.trackers.phase_chain import MAX_SKIPS
 from stagetrack.trial import make_trial
@@ -43,8 +44,8 @@ class Runs:
 
     label = "runs"
 
-    def __init__(self, soft: bool = False) -> None:
-        self.soft, self.key = soft, ("runs", soft)
+    def __init__(self, soft: bool = False, covered=lambda trial: True) -> None:
+        self.soft, self.key, self.covers = soft, ("runs", soft), covered
 
     def observations(self, trial):
         rng = np.random.default_rng(len(trial.name) + trial.n_frames)
@@ -262,6 +263,17 @@ def test_persistence_is_near_zero_for_independent_noise_and_high_for_runs_of_err
     for soft in (False, True):
         tracker = make_tracker("hsmm", fit_durations(TINY, long_trials)).fit(long_trials, source=Runs(soft))
         assert tracker.evidence_.persistence > 0.6
+
+
+def test_evidence_learns_from_the_trials_the_source_covers_or_else_from_the_labels():
+    even = Runs(covered=lambda trial: int(trial.name.split("-")[1]) % 2 == 0)
+    partly = fitted_hsmm(even)
+    assert partly.trained_on_ == [t.name for t in TRIALS]
+    covered = [t for t in TRIALS if even.covers(t)]
+    expected = fit_evidence(TINY, covered, [even.observations(t) for t in covered])
+    np.testing.assert_allclose(partly.evidence_.emission, expected.emission)
+    labelled = fitted_hsmm(Runs(covered=lambda trial: False))
+    np.testing.assert_allclose(labelled.evidence_.emission, fitted_hsmm(None).evidence_.emission)
 
 
 def test_fitted_parameters_round_trip_through_save_and_load(tmp_path):

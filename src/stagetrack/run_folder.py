@@ -9,6 +9,7 @@ Layout::
     segments.md        edit score, F1@{10,25,50}, start delay, backward jumps
     forecasts.md/.csv  (trackers with a confidence) time-left errors and calibration
     ablations.md       (runs with hsmm variants) every variant's F1 beside the full hsmm
+    errors.md          (runs with hsmm) its weakest steps and commonest confusions, per task and condition
     reliability.png    (trackers with a confidence) accuracy against confidence, per condition
     f1_vs_lag.png      (runs with lagged hsmm variants) F1 against the fixed lag
     report.md          all of the above with the plots
@@ -38,6 +39,7 @@ from stagetrack.reports import (
     segment_table,
     summarise,
 )
+from stagetrack.reports.errors import error_table
 from stagetrack.reports.forecasts import (
     ablation_table,
     forecast_summary,
@@ -98,6 +100,10 @@ def _forecast_sections(result: BenchResult, summary, out: Path) -> dict[str, str
     if ablations is not None:
         sections["hsmm ablations (F1)"] = ablations
         (out / "ablations.md").write_text(ablations + "\n")
+    errors = error_table(result.confusions, _tasks(result), "hsmm")
+    if errors is not None:
+        sections["Where hsmm still errs"] = errors
+        (out / "errors.md").write_text(errors + "\n")
     return sections
 
 
@@ -110,7 +116,7 @@ def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> list
         jobs.append(("reliability.png", plot_reliability, (result.calibration,)))
     if lag_variants(summary):
         jobs.append(("f1_vs_lag.png", plot_f1_vs_lag, (summary,)))
-    tasks = {e.trial.task.name: e.trial.task for e in result.examples.values()}
+    tasks = _tasks(result)
     online = dict(zip(summary["method"], summary["online"]))
     by_panel: dict[tuple[str, str], dict] = {}
     for (task, condition, method), matrix in result.confusions.items():
@@ -128,6 +134,11 @@ def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> list
         jobs.append((f"examples/{task}__{condition}.png", plot_example_trial, args))
     Parallel(n_jobs=config.n_jobs)(delayed(plot)(*args, out / name) for name, plot, args in jobs)
     return [name for name, _, _ in jobs]
+
+
+def _tasks(result: BenchResult) -> dict:
+    """The run's tasks by name (every task has an example trial)."""
+    return {e.trial.task.name: e.trial.task for e in result.examples.values()}
 
 
 def _example_conditions(conditions: set[str]) -> set[str]:

@@ -104,7 +104,7 @@ class HMMFilter(_FixedHMM):
     def fit(self, trials: Sequence[Trial], validation: Sequence[Trial] = (), source: InputSource | None = None) -> HMMFilter:
         """Under a soft input source, measure the recognizer's class prior on the task's training trials."""
         self.class_prior_ = None
-        own = [t for t in trials if t.task.name == self.task.name]
+        own = [t for t in trials if t.task.name == self.task.name and source is not None and source.covers(t)]
         if source is not None and source.soft and own:
             outputs = np.concatenate([source.observations(t) for t in own])
             self.class_prior_ = (outputs.sum(axis=0) + 1.0) / (len(outputs) + self.task.n_actions)

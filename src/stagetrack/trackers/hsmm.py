@@ -125,8 +125,8 @@ class HSMM(Tracker):
     def fit(self, trials: Sequence[Trial], validation: Sequence[Trial] = (), source: InputSource | None = None) -> HSMM:
         """Durations, skips and evidence from the task's training trials (``validation`` is not used).
 
-        Observations come from ``source`` (its outputs on the training trials); without a source,
-        from the trials' action labels (a perfect recognizer). Every setting is either fitted here
+        Observations come from ``source`` (its outputs on the training trials it covers); without a
+        source, or if it covers none of them, from the trials' action labels (a perfect recognizer). Every setting is either fitted here
         by maximum likelihood or a documented constant: choosing the evidence temper on the one
         or two validation trials of a task was tried and made the development scores worse.
         """
@@ -134,10 +134,15 @@ class HSMM(Tracker):
         if not own:
             raise DataError(f"hsmm: no training trials of task {self.task.name!r} among the {len(trials)} given")
         self.durations_ = self._duration_model(own)
+        # A recognizer may have no outputs for some trials (a dataset it was not run on): the
+        # evidence learns from those it covers, or, if none, from the action labels.
+        observed = [t for t in own if source is not None and source.covers(t)]
         if self.evidence == "fixed":
             evidence = fixed_evidence(self.task, FIXED_MATCH)
         else:
-            evidence = fit_evidence(self.task, own, [self._source_observations(source, t) for t in own])
+            source = source if observed else None
+            observed = observed or own
+            evidence = fit_evidence(self.task, observed, [self._source_observations(source, t) for t in observed])
         self.trained_on_ = [t.name for t in own]
         self._install(self.durations_, evidence.with_temper(self.temper))
         return self
