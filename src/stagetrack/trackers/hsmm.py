@@ -239,7 +239,7 @@ class HSMM(Tracker):
         keep = self.lag_frames + 1
         self.window_posteriors_ = np.vstack([self.window_posteriors_, self.posterior_])[-keep:]
         self.window_likelihoods_ = np.vstack([self.window_likelihoods_, step_likelihood])[-keep:]
-        message = self.chain_.lag_messages(self.window_likelihoods_, self.lag_frames, frames=np.array([0]))
+        message = self.chain_.lag_messages(self.window_likelihoods_, self.lag_frames, stop=1)
         probabilities = self.chain_.step_probabilities(_normalised(self.window_posteriors_[:1] * message))[0]
         self.step_ = int(probabilities.argmax())
         self.confidence_ = float(probabilities[self.step_])
@@ -296,7 +296,8 @@ class HSMM(Tracker):
                     raise DataError(f"hsmm: the observation of frame {t} has no probability under any step")
                 alphas[k] = alpha
             if self.lag_frames:
-                smoothed = _normalised(alphas * self.chain_.lag_messages(step_likelihoods, self.lag_frames, frames))
+                messages = self.chain_.lag_messages(step_likelihoods, self.lag_frames, frames[0], frames[-1] + 1)
+                smoothed = _normalised(alphas * messages)
                 probabilities = self.chain_.step_probabilities(smoothed)
                 columns[0][frames] = probabilities.argmax(axis=1)
                 columns[1][frames] = probabilities.max(axis=1)

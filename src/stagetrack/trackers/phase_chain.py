@@ -30,6 +30,9 @@ from scipy.sparse.linalg import splu
 MAX_PHASES = 32
 #: Most steps skipped in a row (the real Lack trials skip two in a row once in 44 trials).
 MAX_SKIPS = 2
+#: Backward messages are rescaled every this many frames: a frame's likelihoods shrink a message by
+#: at most ~1e-8 (the smallest smoothed emission), so eight frames stay far inside float64's range.
+RESCALE_EVERY = 8
 
 
 def negative_binomial_phases(mean_frames: np.ndarray, std_frames: np.ndarray, max_phases: int) -> tuple[np.ndarray, np.ndarray]:
@@ -225,21 +228,26 @@ class PhaseChain:
             setattr(chain, name, getattr(self, name).astype(dtype))
         return chain
 
-    def lag_messages(self, step_likelihoods: np.ndarray, lag: int, frames: np.ndarray | None = None) -> np.ndarray:
-        """Backward messages over the next ``lag`` frames: row k ∝ p(o[t+1 .. t+lag] | state at t), t = frames[k].
+    def lag_messages(self, step_likelihoods: np.ndarray, lag: int, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Backward messages over the next ``lag`` frames: row k ∝ p(o[t+1 .. t+lag] | state at t), t = start + k.
 
         ``step_likelihoods`` are the per-step likelihoods of consecutive frames ``(frames, steps)``;
-        frames past its end are absent (near the end a message covers fewer frames). Times a
-        filtered distribution, a message gives the fixed-lag smoothed distribution of frame t.
+        messages are computed for frames ``start .. stop - 1`` (all by default). Frames past the end
+        of the array are absent: near the end a message covers fewer frames. Times a filtered
+        distribution, a message gives the fixed-lag smoothed distribution of frame t.
         """
-        frames = np.arange(len(step_likelihoods)) if frames is None else np.asarray(frames)
-        beta = np.ones((len(frames), self.n_states))
+        n_frames = len(step_likelihoods)
+        stop = n_frames if stop is None else stop
+        likelihoods = step_likelihoods[start : min(stop + lag, n_frames)][:, self.step_of_state]
+        beta = np.ones((stop - start, self.n_states))
         for k in range(lag, 0, -1):
-            rows = frames + k < len(step_likelihoods)
-            if not rows.any():
+            # Rows whose frame t has t + k inside the trial: a prefix of the block.
+            n = min(stop, n_frames - k) - start
+            if n <= 0:
                 continue
-            message = self.backward(step_likelihoods[frames[rows] + k][:, self.step_of_state] * beta[rows])
-            beta[rows] = message / message.max(axis=1, keepdims=True)
+            beta[:n] = self.backward(likelihoods[k : k + n] * beta[:n])
+            if k % RESCALE_EVERY == 0 or k == 1:
+                beta[:n] /= beta[:n].max(axis=1, keepdims=True)
         return beta
 
     # -- reading the distribution ------------------------------------------------------------------
