@@ -8,7 +8,9 @@ for a bank of streams (a factory of thousands of stations on one machine). The t
 on synthetic trials drawn from the task's calibrated profile (so the chain has its real size: the
 HA4M task's tight step durations take the most phases), and fed their noisy actions as in
 ``speed.py`` (10 % of frames replaced), hard and soft; the bank gives every stream its own offset
-into that input. Prints a Markdown table and the command line.
+into that input. Rates are given per second of wall time and per second of this process's CPU
+time (one thread): on a shared machine the second is the one that measures the code. Prints a
+Markdown table and the command line.
 """
 
 from __future__ import annotations
@@ -30,13 +32,21 @@ from stagetrack.trackers.hsmm import StreamBank
 N_TRAINING_TRIALS = 10
 
 
-def bank_rate(bank: StreamBank, frames: np.ndarray) -> float:
-    """Frame-updates per second of a bank fed ``frames`` (frames, streams[, actions]) from a reset."""
+def bank_rate(bank: StreamBank, frames: np.ndarray) -> tuple[float, float]:
+    """Frame-updates per second (of wall time, of this process's CPU time) of a bank fed ``frames`` from a reset."""
     bank.reset()
-    start = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     for frame in frames:
         bank.update(frame)
-    return frames.shape[0] * frames.shape[1] / (time.perf_counter() - start)
+    updates = frames.shape[0] * frames.shape[1]
+    return updates / (time.perf_counter() - wall), updates / (time.process_time() - cpu)
+
+
+def stream_rate(tracker, trial_inputs: list) -> tuple[float, float]:
+    """Frames per second (of wall time, of this process's CPU time) of one tracker fed trial after trial."""
+    cpu = time.process_time()
+    wall_rate = frames_per_second(tracker, trial_inputs)
+    return wall_rate, sum(len(o) for o in trial_inputs) / (time.process_time() - cpu)
 
 
 def bank_input(observations: np.ndarray, n_streams: int, n_frames: int, rng: np.random.Generator) -> np.ndarray:
@@ -66,16 +76,16 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     with threadpool_limits(1):
         for kind, trial_inputs in inputs.items():
-            rows.append(("one stream, frame by frame", kind, frames_per_second(tracker, trial_inputs)))
+            rows.append(("one stream, frame by frame", kind, *stream_rate(tracker, trial_inputs)))
         for n_streams in args.streams:
             for kind, trial_inputs in inputs.items():
                 flat = np.concatenate([np.asarray(o) for o in trial_inputs])
                 frames = bank_input(flat, n_streams, args.bank_frames, rng)
-                rows.append((f"bank of {n_streams:,} streams", kind, bank_rate(StreamBank(tracker, n_streams), frames)))
+                rows.append((f"bank of {n_streams:,} streams", kind, *bank_rate(StreamBank(tracker, n_streams), frames)))
     print(f"{task.name}: {task.n_steps} steps, {tracker.chain_.n_states} states, {task.n_actions} actions, one thread\n")
-    print("| hsmm | input | frame-updates/s |\n| --- | --- | ---: |")
-    for what, kind, rate in rows:
-        print(f"| {what} | {kind} | {rate:,.0f} |")
+    print("| hsmm | input | frame-updates/s (wall) | per CPU second |\n| --- | --- | ---: | ---: |")
+    for what, kind, wall, cpu in rows:
+        print(f"| {what} | {kind} | {wall:,.0f} | {cpu:,.0f} |")
     print(f"\ncommand: {shlex.join(['python', *sys.argv])}")
 
 

@@ -405,6 +405,7 @@ class StreamBank:
         shape = (self.n_streams, self._chain.n_states)
         self._buffers = (np.empty(shape, self.dtype), np.empty(shape, self.dtype))
         self._likelihood = np.empty(shape, self.dtype)
+        self._scratch = np.empty((self.n_streams, self._chain.n_states - 1), self.dtype)
         self.reset()
 
     def reset(self) -> None:
@@ -423,7 +424,7 @@ class StreamBank:
         else:
             self._likelihood[:] = self.tracker._step_likelihoods(observations, repeats)[:, self._chain.step_of_state]
         out = self._buffers[1] if self.posterior_ is self._buffers[0] else self._buffers[0]
-        posterior, total = self._chain.filter_step(self.posterior_, self._likelihood, out=out)
+        posterior, total = self._chain.filter_step(self.posterior_, self._likelihood, out=out, scratch=self._scratch)
         if not (total > 0.0).all():
             raise DataError(f"hsmm stream bank: stream {int(np.flatnonzero(~(total[:, 0] > 0))[0])}'s observation has no probability")
         self.posterior_, self.previous_ = posterior, top

@@ -187,13 +187,14 @@ class PhaseChain:
 
     # -- filtering ---------------------------------------------------------------------------------
 
-    def forward(self, alpha: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    def forward(self, alpha: np.ndarray, out: np.ndarray | None = None, scratch: np.ndarray | None = None) -> np.ndarray:
         """One frame of the chain: the distribution over states after a transition (per row of a 2-d array).
 
-        ``out``, if given, receives the result (it must not be ``alpha``).
+        ``out``, if given, receives the result (it must not be ``alpha``); ``scratch``, of the
+        shape of ``alpha[..., 1:]``, saves allocating a temporary (a bank of streams reuses both).
         """
         moved = np.multiply(alpha, self.stay, out=out)
-        moved[..., 1:] += alpha[..., :-1] * self.advance[:-1]
+        moved[..., 1:] += np.multiply(alpha[..., :-1], self.advance[:-1], out=scratch)
         moved[..., self.first_state] += alpha[..., self.exit_states] @ self.exit_matrix
         return moved
 
@@ -205,15 +206,16 @@ class PhaseChain:
         return moved
 
     def filter_step(
-        self, alpha: np.ndarray | None, likelihood: np.ndarray, out: np.ndarray | None = None
+        self, alpha: np.ndarray | None, likelihood: np.ndarray, out: np.ndarray | None = None,
+        scratch: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """The filtered distribution after one more frame, and the normaliser (per row).
 
         ``alpha`` None starts a trial from the start distribution; ``out`` (not ``alpha``)
-        receives the result. Normalising every frame keeps the numbers in range however long the
-        trial.
+        receives the result, ``scratch`` is passed to :meth:`forward`. Normalising every frame
+        keeps the numbers in range however long the trial.
         """
-        joint = np.multiply(self.start, likelihood, out=out) if alpha is None else self.forward(alpha, out)
+        joint = np.multiply(self.start, likelihood, out=out) if alpha is None else self.forward(alpha, out, scratch)
         if alpha is not None:
             joint *= likelihood
         total = joint.sum(axis=-1, keepdims=True)
