@@ -14,7 +14,7 @@ from stagetrack.observations import SimulatedNoise, add_noise
 from stagetrack.task import Task
 from stagetrack.trackers import make_tracker
 from stagetrack.trackers.evidence import fit_evidence
-from stagetrack.trackers.hsmm import HSMM, OVERTIME, OVERTIME_SCALE, StreamBank
+from stagetrack.trackers.hsmm import HSMM, OVERTIME_SCALE, StreamBank
 from stagetrack.trackers.phase_chain import MAX_SKIPS
 from stagetrack.trial import make_trial
 
@@ -69,7 +69,7 @@ def duration_pmf(tracker: HSMM, step: int, n_max: int) -> np.ndarray:
     tail_exit = 1.0 / max(OVERTIME_SCALE * tracker.durations_["mean_frames"][step], 1.0)
     extra = np.r_[0.0, tail_exit * (1 - tail_exit) ** np.arange(n_max)]
     overrun = np.convolve(body, extra)[: n_max + 1]
-    return (1 - OVERTIME) * body + OVERTIME * overrun
+    return (1 - tracker.overtime) * body + tracker.overtime * overrun
 
 
 def entry_probability(skip: list[float], last: int, before: int, after: int) -> float:
@@ -163,11 +163,11 @@ def test_remaining_times_have_the_closed_form_answer_of_memoryless_steps():
 
 
 def test_time_left_at_a_step_start_is_the_fitted_mean_plus_the_expected_overtime():
-    tracker = fitted_hsmm(skips=False)
+    tracker = fitted_hsmm(skips=False, overtime=0.2)
     chain = tracker.chain_
     mean = np.asarray(tracker.durations_["mean_frames"])
     # A negative binomial of r phases with exit p has mean r / p; the overtime adds its share.
-    expected = chain.phases / chain.exit + OVERTIME * OVERTIME_SCALE * mean
+    expected = chain.phases / chain.exit + tracker.overtime * OVERTIME_SCALE * mean
     np.testing.assert_allclose(chain.frames_to_step_end[chain.first_state[:-1]], expected[:-1])
     np.testing.assert_allclose(chain.phases[:-1] / chain.exit[:-1], mean[:-1])
 
@@ -314,6 +314,7 @@ def test_loading_a_bad_file_gives_one_clear_line(tmp_path):
         ("hsmm", {"skips": "yes"}, "'skips' must be true or false"),
         ("hsmm", {"lag_s": -1}, "'lag_s' must be a number of seconds >= 0"),
         ("hsmm", {"temper": 0}, "'temper' must lie in \\(0, 1\\]"),
+        ("hsmm", {"overtime": 1.5}, "'overtime' must lie in \\[0, 1\\)"),
         ("hsmm[colour=red]", {}, "unexpected keyword argument 'colour'"),
         ("hsmm[lag_s]", {}, "expected parameters as name=value"),
     ],
@@ -328,3 +329,21 @@ def test_an_unfitted_tracker_says_so():
         make_tracker("hsmm", FITTED).update(0)
     with pytest.raises(DataError, match="no training trials of task 'tiny'"):
         make_tracker("hsmm", FITTED).fit([])
+
+
+@pytest.mark.realdata
+def test_the_readme_example_of_hsmm_runs(shared_data, tmp_path, monkeypatch):
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    example = next(block for block in re.findall(r"```python\n(.*?)```", readme, re.S) if "StreamBank" in block)
+    # Run where the example's relative paths resolve: ../shared/data beside a scratch folder.
+    (tmp_path / "shared").mkdir()
+    (tmp_path / "shared" / "data").symlink_to(shared_data)
+    (tmp_path / "repo").mkdir()
+    monkeypatch.chdir(tmp_path / "repo")
+    namespace = {}
+    exec(compile(example, "README.md", "exec"), namespace)
+    assert (tmp_path / "repo" / "hsmm.json").exists() and namespace["steps"].shape == (5000,)
+    assert namespace["same"].get_params() == namespace["tracker"].get_params()

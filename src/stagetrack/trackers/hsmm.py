@@ -45,8 +45,8 @@ FORMAT = "stagetrack-hsmm/1"
 SPREAD_PRIOR_TRIALS = 5.0
 #: Pooled squared coefficient of variation when no step was seen twice.
 FALLBACK_CV2 = 0.3**2
-#: Probability that a step overruns its fitted duration, by a geometric extra whose mean is
-#: OVERTIME_SCALE times the step's mean.
+#: Default probability that a step overruns its fitted duration, by a geometric extra whose mean
+#: is OVERTIME_SCALE times the step's mean.
 OVERTIME = 0.1
 OVERTIME_SCALE = 1.0
 #: How many trials' worth of the task's pooled skip rate a step's own skip rate is shrunk towards.
@@ -72,7 +72,8 @@ class HSMM(Tracker):
     - ``lag_s``: report the step of the frame this many seconds back, smoothed with the frames since;
     - ``top1``: reduce probability vectors to their most probable action (hard evidence), for
       comparing hard with soft input in one run;
-    - ``temper``: raise the evidence to this power (1: as learned; below 1: flatter).
+    - ``temper``: raise the evidence to this power (1: as learned; below 1: flatter);
+    - ``overtime``: the probability that a step overruns its fitted duration (the long right tail).
 
     Fitted attributes: ``chain_`` (:class:`~stagetrack.trackers.phase_chain.PhaseChain`),
     ``evidence_`` (:class:`~stagetrack.trackers.evidence.Evidence`), ``durations_`` (what the chain
@@ -92,6 +93,7 @@ class HSMM(Tracker):
         lag_s: float = 0.0,
         top1: bool = False,
         temper: float = 1.0,
+        overtime: float = OVERTIME,
     ) -> None:
         super().__init__(fitted)
         _check_choice("durations", durations, DURATIONS)
@@ -103,8 +105,10 @@ class HSMM(Tracker):
             raise DataError(f"hsmm: parameter 'lag_s' must be a number of seconds >= 0, got {lag_s!r}")
         if not _is_number(temper) or not 0.0 < temper <= 1.0:
             raise DataError(f"hsmm: parameter 'temper' must lie in (0, 1], got {temper!r}")
+        if not _is_number(overtime) or not 0.0 <= overtime < 1.0:
+            raise DataError(f"hsmm: parameter 'overtime' must lie in [0, 1), got {overtime!r}")
         self.durations, self.evidence, self.skips, self.top1 = durations, evidence, bool(skips), bool(top1)
-        self.lag_s, self.temper = float(lag_s), float(temper)
+        self.lag_s, self.temper, self.overtime = float(lag_s), float(temper), float(overtime)
         self.lag_frames = int(round(self.lag_s * self.task.fps))
         # A lagged tracker looks ahead of the frame it reports: tables treat it like the offline references.
         self.online = self.lag_frames == 0
@@ -113,10 +117,10 @@ class HSMM(Tracker):
     def get_params(self) -> dict[str, Any]:
         """The constructor parameters."""
         return {"durations": self.durations, "evidence": self.evidence, "skips": self.skips,
-                "lag_s": self.lag_s, "top1": self.top1, "temper": self.temper}
+                "lag_s": self.lag_s, "top1": self.top1, "temper": self.temper, "overtime": self.overtime}
 
     @classmethod
-    def input_key(cls, source: InputSource) -> Hashable | None:
+    def input_key(cls, source: InputSource | None) -> Hashable | None:
         """The evidence is learned under the input source: one fit per noise level or recognizer."""
         return None if source is None else source.key
 
@@ -125,10 +129,11 @@ class HSMM(Tracker):
     def fit(self, trials: Sequence[Trial], validation: Sequence[Trial] = (), source: InputSource | None = None) -> HSMM:
         """Durations, skips and evidence from the task's training trials (``validation`` is not used).
 
-        Observations come from ``source`` (its outputs on the training trials it covers); without a
-        source, or if it covers none of them, from the trials' action labels (a perfect recognizer). Every setting is either fitted here
-        by maximum likelihood or a documented constant: choosing the evidence temper on the one
-        or two validation trials of a task was tried and made the development scores worse.
+        Observations come from ``source`` (its outputs on the training trials it covers); without
+        a source, or if it covers none of them, from the trials' action labels (a perfect
+        recognizer). Every setting is fitted here, by counting or maximum likelihood, or is a
+        documented constant: choosing the evidence temper on the one or two validation trials of
+        a task was tried and made the development scores worse.
         """
         own = [t for t in trials if t.task.name == self.task.name]
         if not own:
@@ -169,7 +174,7 @@ class HSMM(Tracker):
     def _install(self, durations: dict[str, list[float]], evidence: Evidence) -> None:
         self.chain_ = PhaseChain(
             durations["mean_frames"], durations["std_frames"], durations["skip"],
-            overtime=OVERTIME, overtime_scale=OVERTIME_SCALE, max_phases=MAX_PHASES,
+            overtime=self.overtime, overtime_scale=OVERTIME_SCALE, max_phases=MAX_PHASES,
             geometric=self.durations == "geometric",
         )
         self._set_evidence(evidence)

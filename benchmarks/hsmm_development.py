@@ -1,0 +1,82 @@
+"""The development folds on which the hsmm's constants were chosen: they never score a test trial.
+
+    python benchmarks/hsmm_development.py [--data ../shared/data] [--methods hsmm 'hsmm[overtime=0.2]' ...]
+                                          [--inputs noise0 noise0.3 stgcn hcn:soft ...]
+
+For each Lack task, the trials that are in no test set of random split seeds 0-2 (7 per task in
+``../shared/data``) are held out in turn; each is scored after fitting on the task's other trials
+but two (the two that follow it, which serve as validation trials). The scores of the benchmark
+tables (test trials of every split) are never looked at. An input is ``noise<level>`` (simulated
+noise, noise seed 0) or a recognizer name, ``:soft`` for its probabilities. Prints the mean F1 per
+input and method as a Markdown table, and the command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from collections.abc import Iterator
+
+import numpy as np
+
+from stagetrack.datasets import DataFolder, open_data
+from stagetrack.durations import fit_durations
+from stagetrack.metrics import macro_f1
+from stagetrack.observations import InputSource, SimulatedNoise
+from stagetrack.splits import split_tasks, trials_by_task
+from stagetrack.trackers import make_tracker
+from stagetrack.trial import Trial
+
+LACK = ["lack_coffee_table", "lack_side_table", "lack_tv_bench"]
+SPLIT_SEEDS = 3
+DEFAULT_INPUTS = ["noise0", "noise0.1", "noise0.3", "noise0.5", "stgcn", "hcn", "i3d_rgb_dev3",
+                  "stgcn:soft", "hcn:soft", "i3d_rgb_dev3:soft"]
+
+
+def development_folds(trials: list[Trial]) -> Iterator[tuple[Trial, list[Trial], list[Trial]]]:
+    """(held-out trial, training trials, validation trials) for every trial in no test set of the split seeds."""
+    tested = {t.name for seed in range(SPLIT_SEEDS) for split in split_tasks(trials, "random", seed).values()
+              for t in split.test}
+    for group in trials_by_task(trials).values():
+        development = [t for t in group if t.name not in tested]
+        for i, held in enumerate(development):
+            validation = [development[(i + 1) % len(development)], development[(i + 2) % len(development)]]
+            yield held, [t for t in group if t is not held and t not in validation], validation
+
+
+def input_source(spec: str, folder: DataFolder, trials: list[Trial]) -> InputSource:
+    """``noise0.3`` or ``stgcn`` / ``stgcn:soft`` as an input source."""
+    if spec.startswith("noise"):
+        return SimulatedNoise(float(spec.removeprefix("noise")), 0)
+    name, _, soft = spec.partition(":")
+    return folder.recognizer(name, trials, soft=soft == "soft")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Score every method on every input over the development folds and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", default="../shared/data")
+    parser.add_argument("--methods", nargs="+", default=["hsmm", "hsmm[overtime=0.2]", "hsmm[skips=false]"])
+    parser.add_argument("--inputs", nargs="+", default=DEFAULT_INPUTS)
+    args = parser.parse_args(argv)
+    folder = open_data(args.data)
+    trials = folder.trials(LACK)
+    folds = list(development_folds(trials))
+    print(f"{len(folds)} development folds\n")
+    print("| input | " + " | ".join(args.methods) + " |\n| --- |" + " ---: |" * len(args.methods))
+    for spec in args.inputs:
+        source = input_source(spec, folder, trials)
+        scores = {method: [] for method in args.methods}
+        for held, train, validation in folds:
+            fitted = fit_durations(held.task, train)
+            observations = source.observations(held)
+            for method in args.methods:
+                tracker = make_tracker(method, fitted).fit(train, validation=validation, source=source)
+                scores[method].append(macro_f1(held.steps, tracker.predict(observations)))
+        print(f"| {spec} | " + " | ".join(f"{np.mean(v):.1f}" for v in scores.values()) + " |", flush=True)
+    print(f"\ncommand: {shlex.join(['python', *sys.argv])}")
+
+
+if __name__ == "__main__":
+    main()
