@@ -18,10 +18,13 @@ METHODS = "baseline,hmm-viterbi,hsmm,hsmm[lag_s=0.5],hsmm[lag_s=1],hsmm[duration
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("hsmm-run")
-    result = CliRunner().invoke(app, ["bench", "noise", "--methods", METHODS, "--tasks", "lack_side_table",
-                                      "--noise", "0,0.3", "--seeds", "1", "--out", str(out), "--jobs", "1"])
+    config = out / "small.yaml"
+    config.write_text("synthetic_trials: 12\n")
+    result = CliRunner().invoke(app, ["bench", "noise", "--config", str(config), "--methods", METHODS,
+                                      "--tasks", "lack_side_table", "--noise", "0,0.3", "--seeds", "1",
+                                      "--out", str(out / "run"), "--jobs", "1"])
     assert result.exit_code == 0, result.output
-    return out
+    return out / "run"
 
 
 def test_method_variants_parse_and_survive_the_command_line():
