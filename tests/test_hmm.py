@@ -129,3 +129,42 @@ def test_viterbi_is_offline_only():
 def test_invalid_probabilities_are_rejected(params):
     with pytest.raises(DataError, match="p_"):
         HMMFilter(FITTED, **params)
+
+
+class _SoftOutputs:
+    """A recognizer whose probability vectors favour null everywhere (the summed classes outside the task)."""
+
+    soft, label, key = True, "fake", ("recognizer", "fake", True)
+
+    def covers(self, trial):
+        return True
+
+    def observations(self, trial):
+        vectors = np.full((20, TASK.n_actions), 0.2 / (TASK.n_actions - 1))
+        vectors[:, 0] = 0.8
+        return vectors
+
+
+def test_soft_input_is_divided_by_the_recognizers_class_prior_measured_on_training_trials():
+    from stagetrack.trial import make_trial
+
+    trials = [make_trial(TASK, f"t{i}", np.repeat(TASK.step_actions, 2)[:20], fps=TASK.fps) for i in range(3)]
+    source = _SoftOutputs()
+    assert HMMFilter.input_key(source) == source.key and HMMFilter.input_key(None) is None
+    tracker = HMMFilter(FITTED).fit(trials, source=source)
+    expected_prior = (np.sum([source.observations(t).sum(axis=0) for t in trials], axis=0) + 1) / (60 + TASK.n_actions)
+    np.testing.assert_allclose(tracker.class_prior_, expected_prior)
+    q = np.full(TASK.n_actions, 0.5 / (TASK.n_actions - 1))
+    q[0] = 0.5
+    tracker.update(q)
+    tracker.update(q)
+    weights = q / expected_prior
+    likelihood = tracker.model_.emissionprob_ @ (weights / weights.sum())
+    expected = (tracker.model_.startprob_ * likelihood) @ tracker.model_.transmat_ * likelihood
+    np.testing.assert_allclose(tracker.posterior_, expected / expected.sum())
+    unfitted = HMMFilter(FITTED)
+    unfitted.update(q)
+    unfitted.update(q)
+    assert not np.allclose(unfitted.posterior_, tracker.posterior_)
+    # Null at 0.5 is less than the recognizer's usual 0.8: evidence against the null steps.
+    assert weights.argmax() != 0

@@ -37,10 +37,10 @@ from stagetrack.metrics import (
 from stagetrack.observations import InputSource, SimulatedNoise
 from stagetrack.splits import Split, split_tasks
 from stagetrack.trackers import Tracker, make_tracker, tracker_class
+from stagetrack.trial import Trial
 
 #: Per-trial scores of trackers that report a confidence (and forecasts); NaN for the others.
 FORECAST_METRICS = ("step_left_mae_s", "task_left_mae_s", "ece")
-from stagetrack.trial import Trial
 
 
 @dataclass

@@ -39,15 +39,7 @@ from stagetrack.reports import (
     segment_table,
     summarise,
 )
-from stagetrack.reports.errors import error_table
-from stagetrack.reports.forecasts import (
-    ablation_table,
-    forecast_summary,
-    forecast_table,
-    lag_variants,
-    plot_f1_vs_lag,
-    plot_reliability,
-)
+from stagetrack.reports.forecasts import lag_variants, plot_f1_vs_lag, plot_reliability, write_forecast_sections
 from stagetrack.reports.tables import method_label
 
 VERSIONED_PACKAGES = ("stagetrack", "numpy", "scipy", "scikit-learn", "hmmlearn", "pandas", "torch")
@@ -82,29 +74,12 @@ def write_run(result: BenchResult, config: BenchConfig, command: str) -> Path:
     table, segments = paper_table(summary), segment_table(summary)
     (out / "table.md").write_text(table + "\n")
     (out / "segments.md").write_text(segments + "\n")
-    sections = _forecast_sections(result, summary, out)
+    sections = write_forecast_sections(
+        out, summary, result.per_trial, result.calibration, result.confusions, _tasks(result)
+    )
     figures = _plots(result, summary, config, out)
     (out / "report.md").write_text(_report(config, command, result.notes, table, segments, figures, sections))
     return out
-
-
-def _forecast_sections(result: BenchResult, summary, out: Path) -> dict[str, str]:
-    """Write the forecast and ablation tables that apply to the run; their report sections by title."""
-    sections = {}
-    forecasts = forecast_summary(result.per_trial, result.calibration)
-    if not forecasts.empty:
-        forecasts.to_csv(out / "forecasts.csv", index=False)
-        sections["Time left and calibration"] = forecast_table(forecasts)
-        (out / "forecasts.md").write_text(sections["Time left and calibration"] + "\n")
-    ablations = ablation_table(summary)
-    if ablations is not None:
-        sections["hsmm ablations (F1)"] = ablations
-        (out / "ablations.md").write_text(ablations + "\n")
-    errors = error_table(result.confusions, _tasks(result), "hsmm")
-    if errors is not None:
-        sections["Where hsmm still errs"] = errors
-        (out / "errors.md").write_text(errors + "\n")
-    return sections
 
 
 def _plots(result: BenchResult, summary, config: BenchConfig, out: Path) -> list[str]:

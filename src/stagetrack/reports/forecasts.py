@@ -8,11 +8,14 @@
   condition (``reliability.png``);
 - :func:`lag_variants` / :func:`plot_f1_vs_lag`: F1 against the fixed lag of the hsmm variants
   that differ only in ``lag_s`` (``f1_vs_lag.png``);
-- :func:`ablation_table`: every hsmm variant of the run beside the full model (``ablations.md``).
+- :func:`ablation_table`: every hsmm variant of the run beside the full model (``ablations.md``);
+- :func:`write_forecast_sections`: writes those of the tables that apply to a run (with
+  ``errors.md``, :mod:`stagetrack.reports.errors`) and returns them for the run's report.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from itertools import cycle
 from pathlib import Path
 
@@ -22,8 +25,10 @@ from matplotlib import colormaps
 from matplotlib.figure import Figure
 
 from stagetrack.metrics import expected_calibration_error
+from stagetrack.reports.errors import error_table
 from stagetrack.reports.plots import _save
 from stagetrack.reports.tables import method_label, task_title
+from stagetrack.task import Task
 from stagetrack.trackers import parse_method
 
 FORECAST_COLUMNS = (("step_left_mae_s", "Step left MAE (s)"), ("task_left_mae_s", "Task left MAE (s)"))
@@ -168,3 +173,26 @@ def _cell(mean: float, std: float) -> str:
         return "–"
     return f"{mean:.1f}" + ("" if pd.isna(std) else f" ± {std:.1f}")
 
+
+
+def write_forecast_sections(
+    out: Path,
+    summary: pd.DataFrame,
+    per_trial: pd.DataFrame,
+    calibration: Mapping[tuple[str, str, str], np.ndarray],
+    confusions: Mapping[tuple[str, str, str], np.ndarray],
+    tasks: Mapping[str, Task],
+) -> dict[str, str]:
+    """Write ``forecasts.md/.csv``, ``ablations.md`` and ``errors.md`` where they apply; return them by report title."""
+    sections = {}
+    forecasts = forecast_summary(per_trial, calibration)
+    if not forecasts.empty:
+        forecasts.to_csv(out / "forecasts.csv", index=False)
+        sections["Time left and calibration"] = forecast_table(forecasts)
+    tables = {"hsmm ablations (F1)": ablation_table(summary), "Where hsmm still errs": error_table(confusions, tasks, ABLATED)}
+    sections |= {title: table for title, table in tables.items() if table is not None}
+    files = {"Time left and calibration": "forecasts.md", "hsmm ablations (F1)": "ablations.md",
+             "Where hsmm still errs": "errors.md"}
+    for title, text in sections.items():
+        (out / files[title]).write_text(text + "\n")
+    return sections
