@@ -11,11 +11,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from stagetrack.errors import DataError
 from stagetrack.splits import SplitKind
-from stagetrack.trackers import TRACKERS
+from stagetrack.trackers import TRACKERS, parse_method
 
 PAPER_METHODS = ["baseline", "baseline-prob", "hmm", "hmm-viterbi", "task-lstm", "action-lstm"]
 #: Methods of stagetrack's own, beyond the paper's; the tables list them after the paper's.
-OWN_METHODS = ["trial-lstm"]
+OWN_METHODS = ["hsmm", "trial-lstm"]
 TORCH_FREE_METHODS = [m for m in PAPER_METHODS + OWN_METHODS if "lstm" not in m]
 
 
@@ -75,7 +75,7 @@ class BenchConfig(BaseModel):
     @field_validator("methods")
     @classmethod
     def _known_methods(cls, methods: list[str]) -> list[str]:
-        unknown = [m for m in methods if m not in TRACKERS]
+        unknown = [m for m in methods if not _known(m)]
         if unknown:
             raise ValueError(f"unknown method(s) {', '.join(unknown)}; expected some of {', '.join(TRACKERS)}")
         return methods
@@ -96,6 +96,15 @@ class BenchConfig(BaseModel):
         if not levels or outside:
             raise ValueError(f"noise levels must lie in [0, 1], got {', '.join(map(str, outside)) or 'none'}")
         return levels
+
+
+def _known(method: str) -> bool:
+    """True for a registered method or a variant ``name[param=value,...]`` of one."""
+    try:
+        parse_method(method)
+    except DataError:
+        return False
+    return True
 
 
 def read_options(path: Path | None) -> dict[str, Any]:

@@ -7,6 +7,11 @@ Layout::
     results.csv        one row per task, condition and method (stagetrack.reports.summarise)
     table.md/.csv      accuracy and F1 in the paper's layout
     segments.md        edit score, F1@{10,25,50}, start delay, backward jumps
+    forecasts.md/.csv  (trackers with a confidence) time-left errors and calibration
+    ablations.md       (runs with hsmm variants) every variant's F1 beside the full hsmm
+    errors.md          (runs with hsmm) its weakest steps and commonest confusions, per task and condition
+    reliability.png    (trackers with a confidence) accuracy against confidence, per condition
+    f1_vs_lag.png      (runs with lagged hsmm variants) F1 against the fixed lag
     report.md          all of the above with the plots
     fitted/*.json      the step durations fitted on each split's training trials (FittedTask)
     f1_vs_noise.png    (noise runs) F1 against the noise level, per task
@@ -39,6 +44,7 @@ from stagetrack.reports import (
     segment_table,
     summarise,
 )
+from stagetrack.reports.forecasts import f1_vs_lag_figure, lag_variants, reliability_figure, write_forecast_sections
 from stagetrack.reports.tables import condition_title, method_label
 
 VERSIONED_PACKAGES = ("stagetrack", "numpy", "scipy", "scikit-learn", "hmmlearn", "pandas", "torch")
@@ -86,8 +92,11 @@ def write_run(
     table, segments = paper_table(summary), segment_table(summary)
     (out / "table.md").write_text(table + "\n")
     (out / "segments.md").write_text(segments + "\n")
+    sections = write_forecast_sections(
+        out, summary, result.per_trial, result.calibration, result.confusions, _tasks(result)
+    )
     figures, figures_cpu_s = _plots(result, summary, config, out, progress)
-    (out / "report.md").write_text(_report(config, command, result.notes, table, segments, figures))
+    (out / "report.md").write_text(_report(config, command, result.notes, table, segments, figures, sections))
     meta = {"command": command, "config": config.model_dump(mode="json"), "versions": package_versions(),
             "notes": result.notes,
             "timing": _timing(started, config, load_at_start) | {"cpu_s": result.cpu_s | {"figures": figures_cpu_s}}}
@@ -105,14 +114,18 @@ def _plots(
 ) -> tuple[list[str], float]:
     """Draw every figure of the run, in parallel (matplotlib takes ~0.4 s a figure); their names and CPU seconds."""
     jobs: list[tuple[str, object, tuple]] = []
-    if config.kind == "noise":
+    noise = config.kind == "noise"
+    if noise:
         jobs.append(("f1_vs_noise.png", f1_vs_noise_figure, (summary, config.seeds)))
-    tasks = {e.trial.task.name: e.trial.task for e in result.examples.values()}
+    if result.calibration:
+        jobs.append(("reliability.png", reliability_figure, (result.calibration, noise)))
+    if lag_variants(summary):
+        jobs.append(("f1_vs_lag.png", f1_vs_lag_figure, (summary, noise)))
+    tasks = _tasks(result)
     online = dict(zip(summary["method"], summary["online"]))
     by_panel: dict[tuple[str, str], dict] = {}
     for (task, condition, method), matrix in result.confusions.items():
         by_panel.setdefault((task, condition), {})[method_label(method, online[method])] = matrix
-    noise = config.kind == "noise"
     for (task, condition), matrices in sorted(by_panel.items()):
         title = f"{tasks[task].title or task}, {condition_title(condition, noise)}: confusion pooled over the test trials"
         jobs.append((f"confusion/{task}__{condition}.png", confusion_figure, (matrices, tasks[task], title)))
@@ -141,6 +154,11 @@ def _draw(figure, args: tuple, path: Path) -> float:
     return time.process_time() - started
 
 
+def _tasks(result: BenchResult) -> dict:
+    """The run's tasks by name (every task has an example trial)."""
+    return {e.trial.task.name: e.trial.task for e in result.examples.values()}
+
+
 def _example_conditions(conditions: set[str]) -> set[str]:
     """The paper's example inputs: noise 0.0 and 0.3 (or the lowest and highest level), or the recognizer."""
     levels = {c: float(c) for c in conditions if c.replace(".", "", 1).isdigit()}
@@ -149,7 +167,10 @@ def _example_conditions(conditions: set[str]) -> set[str]:
     return {min(levels, key=levels.get), "0.3" if "0.3" in levels else max(levels, key=levels.get)}
 
 
-def _report(config: BenchConfig, command: str, notes: list[str], table: str, segments: str, figures: list[str]) -> str:
+def _report(
+    config: BenchConfig, command: str, notes: list[str], table: str, segments: str, figures: list[str],
+    sections: dict[str, str],
+) -> str:
     what = "simulated noisy input" if config.kind == "noise" else f"recognizer outputs ({config.predictions})"
     lines = [
         f"# stagetrack benchmark: {what}" + (" on synthetic trials" if config.data is None else ""),
@@ -170,6 +191,7 @@ def _report(config: BenchConfig, command: str, notes: list[str], table: str, seg
         "",
         segments,
         "",
+        *[line for title, text in sections.items() for line in (f"## {title}", "", text, "")],
         "## Figures",
         "",
         *[f"![{name}]({name})" for name in figures],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import re
 import shlex
 import sys
 from pathlib import Path
@@ -123,11 +124,12 @@ def reports_data_errors(command: Callable) -> Callable:
 def csv_list(text: Optional[str], cast: Callable = str, flag: str = "") -> Optional[list]:
     """The items of a comma-separated option value, or None when the option was not given.
 
+    Commas inside brackets belong to an item: ``hsmm,hsmm[lag_s=1,skips=false]`` is two methods.
     With ``cast=float``, an item that is not a number is a :class:`DataError` naming ``flag``.
     """
     if text is None:
         return None
-    items = [part.strip() for part in text.split(",") if part.strip()]
+    items = [part.strip() for part in re.split(r",(?![^\[]*\])", text) if part.strip()]
     values = []
     for item in items:
         try:
