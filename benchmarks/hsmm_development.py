@@ -1,22 +1,23 @@
 """The development folds on which the hsmm's constants were chosen: they never score a test trial.
 
     python benchmarks/hsmm_development.py [--data ../shared/data] [--methods hsmm 'hsmm[overtime=0.2]' ...]
-                                          [--inputs noise0 noise0.3 stgcn hcn:soft ...]
+                                          [--inputs noise0 noise0.3 stgcn hcn:soft ...] [--out DIR]
 
 For each Lack task, the trials that are in no test set of random split seeds 0-2 (7 per task in
 ``../shared/data``) are held out in turn; each is scored after fitting on the task's other trials
 but two (the two that follow it, which serve as validation trials). The scores of the benchmark
 tables (test trials of every split) are never looked at. An input is ``noise<level>`` (simulated
 noise, noise seed 0) or a recognizer name, ``:soft`` for its probabilities. Prints the mean F1 per
-input and method as a Markdown table, and the command line.
+input and method as a Markdown table, and the command line; ``--out DIR`` also writes the table as
+a run folder (``results.csv`` and ``config.json``, :func:`stagetrack.run_folder.write_measurements`).
 """
 
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 
@@ -24,6 +25,7 @@ from stagetrack.datasets import DataFolder, open_data
 from stagetrack.durations import fit_durations
 from stagetrack.metrics import macro_f1
 from stagetrack.observations import InputSource, SimulatedNoise
+from stagetrack.run_folder import script_command, write_measurements
 from stagetrack.splits import split_tasks, trials_by_task
 from stagetrack.trackers import make_tracker
 from stagetrack.trial import Trial
@@ -59,12 +61,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--data", default="../shared/data")
     parser.add_argument("--methods", nargs="+", default=["hsmm", "hsmm[overtime=0.2]", "hsmm[skips=false]"])
     parser.add_argument("--inputs", nargs="+", default=DEFAULT_INPUTS)
+    parser.add_argument("--out", type=Path, help="run folder to write results.csv and config.json to")
     args = parser.parse_args(argv)
     folder = open_data(args.data)
     trials = folder.trials(LACK)
     folds = list(development_folds(trials))
     print(f"{len(folds)} development folds\n")
     print("| input | " + " | ".join(args.methods) + " |\n| --- |" + " ---: |" * len(args.methods))
+    rows = []
     for spec in args.inputs:
         source = input_source(spec, folder, trials)
         scores = {method: [] for method in args.methods}
@@ -74,8 +78,16 @@ def main(argv: list[str] | None = None) -> None:
             for method in args.methods:
                 tracker = make_tracker(method, fitted).fit(train, validation=validation, source=source)
                 scores[method].append(macro_f1(held.steps, tracker.predict(observations)))
-        print(f"| {spec} | " + " | ".join(f"{np.mean(v):.1f}" for v in scores.values()) + " |", flush=True)
-    print(f"\ncommand: {shlex.join(['python', *sys.argv])}")
+        means = {method: float(np.mean(v)) for method, v in scores.items()}
+        rows.append({"input": spec} | {f"{method} F1 (%)": mean for method, mean in means.items()})
+        print(f"| {spec} | " + " | ".join(f"{mean:.1f}" for mean in means.values()) + " |", flush=True)
+    command = script_command(__file__, sys.argv[1:])
+    print(f"\ncommand: {command}")
+    if args.out is not None:
+        notes = [f"mean macro F1 over {len(folds)} development folds (trials in no test set of split seeds "
+                 f"0-{SPLIT_SEEDS - 1}); no test trial is scored"]
+        write_measurements(args.out, rows, command, notes, data=args.data, tasks=LACK, folds=len(folds),
+                           held_out=[held.name for held, _, _ in folds], methods=args.methods)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Update rate of the hsmm on one core: one stream frame by frame, and a bank of many streams at once.
 
     python benchmarks/hsmm_speed.py [--task ha4m_gear_train] [--frames 100000] [--streams 1000 10000]
-                                    [--bank-frames 200]
+                                    [--bank-frames 200] [--out DIR]
 
 Targets (issue #6): >= 5,000 frames/s for one stream of the HA4M task, >= 200,000 frame-updates/s
 for a bank of streams (a factory of thousands of stations on one machine). The tracker is fitted
@@ -10,15 +10,16 @@ HA4M task's tight step durations take the most phases), and fed their noisy acti
 ``speed.py`` (10 % of frames replaced), hard and soft; the bank gives every stream its own offset
 into that input. Rates are given per second of wall time and per second of this process's CPU
 time (one thread): on a shared machine the second is the one that measures the code. Prints a
-Markdown table and the command line.
+Markdown table and the command line; ``--out DIR`` also writes the table as a run folder
+(``results.csv`` and ``config.json``, :func:`stagetrack.run_folder.write_measurements`).
 """
 
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -26,10 +27,15 @@ from threadpoolctl import threadpool_limits
 from speed import frames_per_second, long_input
 from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
 from stagetrack.durations import fit_durations
+from stagetrack.run_folder import script_command, write_measurements
 from stagetrack.trackers import make_tracker
 from stagetrack.trackers.hsmm import StreamBank
 
 N_TRAINING_TRIALS = 10
+SYNTHETIC_NOTE = (
+    "synthetic trials: the tracker is fitted on, and fed, trials drawn from the task's calibrated profile "
+    "(10 % of the input frames replaced)"
+)
 
 
 def bank_rate(bank: StreamBank, frames: np.ndarray) -> tuple[float, float]:
@@ -62,6 +68,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--streams", type=int, nargs="+", default=[1000, 10000], help="bank sizes")
     parser.add_argument("--bank-frames", type=int, default=200, help="frames per stream in a bank run")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, help="run folder to write results.csv and config.json to")
     return parser.parse_args(argv)
 
 
@@ -76,17 +83,30 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     with threadpool_limits(1):
         for kind, trial_inputs in inputs.items():
-            rows.append(("one stream, frame by frame", kind, *stream_rate(tracker, trial_inputs)))
+            rows.append(rate_row("one stream, frame by frame", kind, *stream_rate(tracker, trial_inputs)))
         for n_streams in args.streams:
             for kind, trial_inputs in inputs.items():
                 flat = np.concatenate([np.asarray(o) for o in trial_inputs])
                 frames = bank_input(flat, n_streams, args.bank_frames, rng)
-                rows.append((f"bank of {n_streams:,} streams", kind, *bank_rate(StreamBank(tracker, n_streams), frames)))
+                rate = bank_rate(StreamBank(tracker, n_streams), frames)
+                rows.append(rate_row(f"bank of {n_streams:,} streams", kind, *rate))
+    command = script_command(__file__, sys.argv[1:])
     print(f"{task.name}: {task.n_steps} steps, {tracker.chain_.n_states} states, {task.n_actions} actions, one thread\n")
     print("| hsmm | input | frame-updates/s (wall) | per CPU second |\n| --- | --- | ---: | ---: |")
-    for what, kind, wall, cpu in rows:
-        print(f"| {what} | {kind} | {wall:,.0f} | {cpu:,.0f} |")
-    print(f"\ncommand: {shlex.join(['python', *sys.argv])}")
+    for row in rows:
+        print("| {} | {} | {:,.0f} | {:,.0f} |".format(*row.values()))
+    print(f"\ncommand: {command}")
+    if args.out is not None:
+        write_measurements(
+            args.out, rows, command, [SYNTHETIC_NOTE], task=task.name, steps=task.n_steps,
+            states=tracker.chain_.n_states, actions=task.n_actions, frames=args.frames, bank_frames=args.bank_frames,
+            streams=args.streams, threads=1, seed=args.seed,
+        )
+
+
+def rate_row(what: str, kind: str, wall: float, cpu: float) -> dict:
+    """One line of the table, in its columns: what ran, the input kind and the two rates."""
+    return {"hsmm": what, "input": kind, "frame-updates/s (wall)": wall, "frame-updates/s (CPU)": cpu}
 
 
 if __name__ == "__main__":

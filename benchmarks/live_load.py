@@ -1,7 +1,7 @@
 """Load test of the live service on loopback: N stations × R observations/s for D seconds through one process.
 
-    python benchmarks/live_load.py [--stations 200] [--rate 30] [--duration 60] [--methods baseline-prob]
-    python benchmarks/live_load.py --find-max [--methods baseline,baseline-prob,hmm,task-lstm,action-lstm]
+    python benchmarks/live_load.py [--stations 200] [--rate 30] [--duration 60] [--methods baseline-prob] [--out DIR]
+    python benchmarks/live_load.py --find-max [--methods baseline,baseline-prob,hmm,task-lstm,action-lstm] [--out DIR]
 
 A ``stagetrack serve`` child process serves the stations (``--publish frame``: one state per
 observation, so that every observation's latency is seen); this process publishes every
@@ -12,8 +12,11 @@ received, the latency from an observation's send time to its state's arrival (p5
 target is 10 ms at p99), the throughput, and the CPU time of the service process (percent of one
 core). ``--find-max`` runs ``--probe-duration`` second loads at growing station counts and
 reports, per tracker, the largest count that meets the targets. Everything runs on 127.0.0.1, in
-bounded time; the service is stopped at the end of each run. Prints Markdown tables; ``--out``
-also writes the figures as JSON.
+bounded time; the service is stopped at the end of each run. Prints Markdown tables; ``--out DIR``
+also writes a run folder (:func:`stagetrack.run_folder.write_measurements`): ``results.csv`` is the
+table of runs, or with ``--find-max`` the table of largest station counts, and ``config.json``
+keeps every run's full record (failed probes, bad-message counts and the service's last log lines
+included).
 """
 
 from __future__ import annotations
@@ -21,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shlex
 import signal
 import subprocess
 import sys
@@ -39,6 +41,7 @@ from stagetrack.durations import fit_durations
 from stagetrack.live.config import ZenohSettings
 from stagetrack.live.replay import wait_for_subscriber
 from stagetrack.observations import SimulatedNoise
+from stagetrack.run_folder import script_command, write_measurements
 from stagetrack.trackers import make_tracker
 
 TASK = "ha4m_gear_train"
@@ -265,6 +268,7 @@ def find_max(method: str, rate: float, duration: float, start: int, folder: Path
 
 
 def main() -> None:
+    """Run the loads (or the searches), print the tables and, with ``--out``, write the run folder."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--stations", type=int, default=200)
     parser.add_argument("--rate", type=float, default=30.0, help="observations per second and station")
@@ -272,35 +276,53 @@ def main() -> None:
     parser.add_argument("--methods", default="baseline-prob", help="comma-separated trackers")
     parser.add_argument("--find-max", action="store_true", help="search the largest station count per tracker")
     parser.add_argument("--probe-duration", type=float, default=10.0, help="seconds per run of --find-max")
-    parser.add_argument("--out", type=Path, help="also write the figures as JSON here")
+    parser.add_argument("--out", type=Path, help="run folder to write results.csv and config.json to")
     args = parser.parse_args()
-    print(f"$ python benchmarks/live_load.py {shlex.join(sys.argv[1:])}")
-    figures: dict = {"command": sys.argv, "runs": [], "max_stations": {}}
+    command = script_command(__file__, sys.argv[1:])
+    print(f"$ {command}")
+    runs: list[dict] = []
+    max_stations: dict[str, int] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for method in args.methods.split(","):
             if args.find_max:
-                best, runs = find_max(method, args.rate, args.probe_duration, 100, Path(tmp))
-                figures["max_stations"][method] = best
-                figures["runs"] += runs
+                max_stations[method], probes = find_max(method, args.rate, args.probe_duration, 100, Path(tmp))
+                runs += probes
             else:
                 result = Run(method, args.stations, args.rate, args.duration, Path(tmp)).execute()
-                figures["runs"].append(result)
+                runs.append(result)
                 print(json.dumps(result), flush=True)
-    print_tables(figures)
-    if args.out:
-        args.out.write_text(json.dumps(figures, indent=2) + "\n")
+    rows = run_rows(runs)
+    print_runs(rows)
+    if args.find_max:
+        rows = [{"tracker": method, "largest station count": best} for method, best in max_stations.items()]
+        print(f"\n| tracker | largest station count at {args.rate:g} obs/s, p99 ≤ {P99_TARGET_MS:g} ms, none lost |")
+        print("| --- | ---: |\n" + "\n".join(f"| {r['tracker']} | {r['largest station count']:,} |" for r in rows))
+    if args.out is not None:
+        notes = ["synthetic trials: every station publishes frames of synthetic HA4M gear-train trials, "
+                 "10 % simulated noise"]
+        if args.find_max:
+            notes.append(f"largest station count at {args.rate:g} obs/s per station with p99 <= {P99_TARGET_MS:g} ms, "
+                         f"none lost and the sending's pace kept ({args.probe_duration:g} s probes)")
+        write_measurements(args.out, rows, command, notes, task=TASK, rate_per_station=args.rate,
+                           find_max=args.find_max, p99_target_ms=P99_TARGET_MS, runs=runs)
 
 
-def print_tables(figures: dict) -> None:
+def run_rows(runs: list[dict]) -> list[dict]:
+    """The table of every run that finished, one row per run, in its columns."""
+    return [{
+        "tracker": r["method"], "stations": r["stations"], "obs/s per station": r["rate_per_station"],
+        "seconds": r["duration_s"], "sent": r["sent"], "lost": r["lost"], "throughput (obs/s)": r["throughput_per_s"],
+        "p50 (ms)": r["p50_ms"], "p99 (ms)": r["p99_ms"], "service CPU (% of a core)": r["service_cpu_percent"],
+    } for r in runs if "failed" not in r]
+
+
+def print_runs(rows: list[dict]) -> None:
+    """The table of runs in Markdown."""
     print("\n| tracker | stations × obs/s | seconds | sent | lost | throughput (obs/s) | p50 (ms) | p99 (ms) | service CPU (% of a core) |")
     print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
-    for r in (r for r in figures["runs"] if "failed" not in r):
-        print(f"| {r['method']} | {r['stations']} × {r['rate_per_station']:g} | {r['duration_s']:.0f} | {r['sent']:,} | {r['lost']} "
-              f"| {r['throughput_per_s']:,.0f} | {r['p50_ms']:.2f} | {r['p99_ms']:.2f} | {r['service_cpu_percent']:.0f} |")
-    if figures["max_stations"]:
-        print("\n| tracker | largest station count at 30 obs/s, p99 ≤ 10 ms, none lost |\n| --- | ---: |")
-        for method, best in figures["max_stations"].items():
-            print(f"| {method} | {best:,} |")
+    for r in rows:
+        print(f"| {r['tracker']} | {r['stations']} × {r['obs/s per station']:g} | {r['seconds']:.0f} | {r['sent']:,} | {r['lost']} "
+              f"| {r['throughput (obs/s)']:,.0f} | {r['p50 (ms)']:.2f} | {r['p99 (ms)']:.2f} | {r['service CPU (% of a core)']:.0f} |")
 
 
 if __name__ == "__main__":

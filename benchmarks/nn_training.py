@@ -2,7 +2,7 @@
 
     python benchmarks/nn_training.py [--data ../shared/data | --synthetic] [--seed 0]
                                      [--methods task-lstm,action-lstm,trial-lstm]
-                                     [--stream-frames 20000] [--window-frames 2000]
+                                     [--stream-frames 20000] [--window-frames 2000] [--out DIR]
 
 Fits every method for every task on the training part of a seeded 70:10:20 split (``--data``: the
 real trials of a data folder; ``--synthetic``: the built-in synthetic default that ``stagetrack
@@ -12,13 +12,14 @@ training trials, epochs, optimiser steps, the epoch kept by early stopping and t
 thread. ``action-lstm`` is one network for all tasks: trained once, then reused. Then times online
 inference per stream on the test trials (input: their ideal actions with 20 % noise), one frame at
 a time on one thread, in stream mode (and, for the paper's two networks, window mode). Test frame
-accuracy is shown as a sanity check, not as a result. Prints Markdown tables.
+accuracy is shown as a sanity check, not as a result. Prints Markdown tables; ``--out DIR`` also
+writes each as a run folder (``results.csv`` and ``config.json``,
+:func:`stagetrack.run_folder.write_measurements`): ``DIR/training`` and ``DIR/inference``.
 """
 
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 import time
 from pathlib import Path
@@ -30,6 +31,7 @@ from stagetrack.datasets import load_dataset
 from stagetrack.datasets.synthetic import synthetic_dataset
 from stagetrack.durations import fit_durations
 from stagetrack.observations import SimulatedNoise, simulated_input
+from stagetrack.run_folder import script_command, write_measurements
 from stagetrack.splits import Split, split_tasks
 from stagetrack.trackers import make_tracker
 from stagetrack.trackers.action_lstm import forget_trained_networks
@@ -42,6 +44,7 @@ NOISE = 0.2
 
 
 def main() -> None:
+    """Train and time every method on every task, print the tables and, with ``--out``, write them."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
     parser.add_argument("--synthetic", action="store_true", help="the synthetic default (40 trials per task)")
@@ -49,23 +52,42 @@ def main() -> None:
     parser.add_argument("--methods", default=",".join(METHODS))
     parser.add_argument("--stream-frames", type=int, default=20_000, help="frames timed per task, stream mode")
     parser.add_argument("--window-frames", type=int, default=2_000, help="frames timed per task, window mode (0: skip)")
+    parser.add_argument("--out", type=Path, help="folder to write the run folders training/ and inference/ to")
     args = parser.parse_args()
 
     trials = synthetic_dataset() if args.synthetic else load_dataset(args.data)
     splits = split_tasks(trials, "random", args.seed)
-    print(f"command: python {shlex.join(sys.argv)}")
-    print(f"data: {'synthetic default (40 synthetic trials per task)' if args.synthetic else args.data}")
+    command = script_command(__file__, sys.argv[1:])
+    data = "synthetic default (40 synthetic trials per task)" if args.synthetic else str(args.data)
+    print(f"command: {command}")
+    print(f"data: {data}")
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads available; training runs on one")
-    print(", ".join(f"{name}: {len(s.train)} train / {len(s.validation)} val / {len(s.test)} test" for name, s in splits.items()), "\n")
-    trackers = train_and_report(splits, args.methods.split(","))
+    sizes = {name: {"train": len(s.train), "validation": len(s.validation), "test": len(s.test)}
+             for name, s in splits.items()}
+    print(", ".join(f"{name}: {n['train']} train / {n['validation']} val / {n['test']} test"
+                    for name, n in sizes.items()), "\n")
+    trackers, training = train_and_report(splits, args.methods.split(","))
     torch.set_num_threads(1)
-    time_and_report(trackers, splits, {"stream": args.stream_frames, "window": args.window_frames})
+    inference = time_and_report(trackers, splits, {"stream": args.stream_frames, "window": args.window_frames})
+    if args.out is not None:
+        notes = ["synthetic trials (the built-in synthetic default)"] if args.synthetic else []
+        meta = {"data": data, "split_seed": args.seed, "split_sizes": sizes, "threads": 1}
+        write_measurements(args.out / "training", training, command, notes, **meta)
+        write_measurements(args.out / "inference", inference, command, [
+            *notes, f"input: the test trials' ideal actions with {NOISE:g} simulated noise; test frame accuracy "
+            "is a sanity check, not a result",
+        ], noise=NOISE, stream_frames=args.stream_frames, window_frames=args.window_frames, **meta)
 
 
-def train_and_report(splits: dict[str, Split], methods: list[str]) -> dict[tuple[str, str], NeuralTracker]:
-    """Every method fitted for every task as a noise benchmark fits it, with a table of budgets and times."""
+def train_and_report(
+    splits: dict[str, Split], methods: list[str]
+) -> tuple[dict[tuple[str, str], NeuralTracker], list[dict]]:
+    """Every method fitted for every task as a noise benchmark fits it, and the table of budgets and times printed.
+
+    Returns the fitted trackers and the table's rows.
+    """
     train = [t for s in splits.values() for t in s.train]
-    trackers = {}
+    trackers, rows = {}, []
     forget_trained_networks()
     print("| method | task | training trials | epochs | optimiser steps | early stop at epoch | training time (s) |")
     print("|---|---|---:|---:|---:|---:|---:|")
@@ -78,19 +100,25 @@ def train_and_report(splits: dict[str, Split], methods: list[str]) -> dict[tuple
             seconds = time.perf_counter() - start
             totals[method] = totals.get(method, 0.0) + seconds
             reused = method == "action-lstm" and i > 0
+            row = {"method": method, "task": name, "training trials": len(tracker.train_names_),
+                   "epochs": len(tracker.history_), "optimiser steps": tracker.steps_,
+                   "early stop at epoch": tracker.best_epoch_, "training time (s)": seconds,
+                   "network": "reused (trained above)" if reused else "trained"}
+            rows.append(row)
             note = " (the network trained above, reused)" if reused else ""
             best = "—" if tracker.best_epoch_ is None else tracker.best_epoch_
-            print(f"| {method} | {name} | {len(tracker.train_names_)} | {len(tracker.history_)} | {tracker.steps_:,} "
+            print(f"| {method} | {name} | {row['training trials']} | {row['epochs']} | {row['optimiser steps']:,} "
                   f"| {best} | {seconds:.1f}{note} |")
     print("\n" + ", ".join(f"{method}: {seconds:.1f} s" for method, seconds in totals.items()),
           f"— total training time {sum(totals.values()):.1f} s\n")
-    return trackers
+    return trackers, rows
 
 
 def time_and_report(
     trackers: dict[tuple[str, str], NeuralTracker], splits: dict[str, Split], budgets: dict[str, int]
-) -> None:
-    """A table of online frames per second per inference mode, and test accuracy in stream mode."""
+) -> list[dict]:
+    """Online frames per second per inference mode, and test accuracy in stream mode: printed, and the rows."""
+    rows = []
     print(f"| method | inference | task | steps | frames/s per stream (1 thread) | test frame accuracy, noise {NOISE} |")
     print("|---|---|---|---:|---:|---:|")
     for (method, name), tracker in trackers.items():
@@ -101,10 +129,15 @@ def time_and_report(
                 tracker.inference = inference
             fps = frames_per_second(tracker, inputs, budgets[inference])
             # Window mode is too slow to score every test trial; stream mode is what the benchmarks run.
-            shown = f"{frame_accuracy(tracker, splits[name].test, inputs):.3f}" if inference == "stream" else "—"
+            accuracy = frame_accuracy(tracker, splits[name].test, inputs) if inference == "stream" else None
+            rows.append({"method": method, "inference": inference, "task": name, "steps": tracker.task.n_steps,
+                         "frames/s per stream": fps,
+                         f"test frame accuracy, noise {NOISE:g} (%)": None if accuracy is None else 100 * accuracy})
+            shown = "—" if accuracy is None else f"{accuracy:.3f}"
             print(f"| {method} | {inference} | {name} | {tracker.task.n_steps} | {fps:,.0f} | {shown} |")
         if tracker.inference_params:
             tracker.inference = "stream"
+    return rows
 
 
 def frames_per_second(tracker: NeuralTracker, inputs: list[np.ndarray], budget: int) -> float:

@@ -16,6 +16,17 @@ A generated region of the README is the text between ``<!-- generated: SPEC -->`
         frames per second of every tracker and what the input check costs (benchmarks/speed.py --out)
     inspect DATA
         per task of a data folder: trials, how many follow the script, mean length
+    versus GROUP RUN [RUN ...] [--methods a,b]
+        per run and condition, F1 in the column group GROUP of table.md ("IKEA ASM", "HA4M Gear
+        Train", ...): the best online paper method, each of ours with its error ratio
+        (100 - ours) / (100 - best), and the offline hmm-viterbi
+    ablations GROUP BASE RUN [RUN ...]
+        F1 of BASE in GROUP per condition of the runs, and the change of each variant BASE[...] of it
+    forecasts GROUP RUN [RUN ...] [--methods a,b]
+        per condition, the time-left errors and the calibration of every method that reports them,
+        averaged over the tasks of GROUP (forecasts.csv)
+    table RUN
+        a benchmark script's measurements as they are (results.csv, written with --out)
 
 The runs the README quotes are kept, small (``results.csv`` and ``config.json``), under
 ``docs/runs/<name>/``; ``tests/test_readme.py`` checks that every region equals what this script
@@ -33,14 +44,22 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
-from stagetrack.reports import paper_table
-from stagetrack.trackers import tracker_class
+from stagetrack.config import OWN_METHODS, PAPER_METHODS
+from stagetrack.reports import paper_table, paper_table_frame
+from stagetrack.reports.tables import IKEA_ASM, task_title
+from stagetrack.trackers import parse_method, tracker_class
+
+OFFLINE = "hmm-viterbi"
+ONLINE_PAPER_METHODS = [m for m in PAPER_METHODS if m != OFFLINE]
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 REGION = re.compile(r"(<!-- generated: (?P<spec>.+?) -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
 KEPT = ("results.csv", "config.json")
+#: Kept as well where a run wrote it.
+KEPT_IF_PRESENT = ("forecasts.csv",)
 
 
 def read_results(run: Path) -> pd.DataFrame:
@@ -147,8 +166,137 @@ def inspect(root: Path, args: list[str]) -> str:
     return "\n".join(lines) + "\n" + (f"\n{note}.\n" if note else "")
 
 
+def versus(root: Path, args: list[str]) -> str:
+    """Per run and condition: the best online paper method, each of ours with its error ratio, and the offline reference."""
+    parser = argparse.ArgumentParser(prog="versus")
+    parser.add_argument("group")
+    parser.add_argument("runs", nargs="+", type=Path)
+    parser.add_argument("--methods", type=lambda text: text.split(","), default=list(OWN_METHODS))
+    options = parser.parse_args(args)
+    header = ["Input", "best online paper method"]
+    for method in options.methods:
+        header += [method, "error ratio"]
+    header += [f"{OFFLINE} (offline)"]
+    lines = [header, ["---", "---", *["---:"] * (len(header) - 2)]]
+    for run in options.runs:
+        f1 = _group_f1(root / run, options.group)
+        for condition, by_method in f1.groupby(level="condition", sort=False):
+            by_method = by_method.droplevel("condition")
+            paper_online = by_method[by_method.index.isin(ONLINE_PAPER_METHODS)].dropna()
+            best = paper_online.idxmax()
+            cells = [_input(root / run, condition), f"{best} {paper_online[best]:.1f}"]
+            for method in options.methods:
+                ours = by_method.get(method, np.nan)
+                ratio = (100 - ours) / (100 - paper_online[best])
+                cells += [_number(ours, bold=ours > paper_online[best]), _number(ratio, 2)]
+            cells.append(_number(by_method.get(OFFLINE, np.nan)))
+            lines.append(cells)
+    return "\n".join("| " + " | ".join(line) + " |" for line in lines) + "\n"
+
+
+def ablations(root: Path, args: list[str]) -> str:
+    """F1 of a base method per condition of the runs, and the change that each variant of it makes."""
+    group, base, *runs = args
+    columns, rows = [], {}
+    for run in runs:
+        f1 = _group_f1(root / run, group)
+        for condition, by_method in f1.groupby(level="condition", sort=False):
+            by_method = by_method.droplevel("condition")
+            columns.append(_input(root / run, condition))
+            for method in by_method.index:
+                if parse_method(method)[0] == base:
+                    change = by_method[method] - (0 if method == base else by_method[base])
+                    rows.setdefault(method, {})[columns[-1]] = change
+    lines = [["Variant", *columns], ["---", *["---:"] * len(columns)]]
+    for method, values in rows.items():
+        shown = [values.get(c, np.nan) for c in columns]
+        cells = [_number(v) if method == base else ("–" if np.isnan(v) else f"{v:+.1f}".replace("-", "−")) for v in shown]
+        lines.append([f"`{method}`", *cells])
+    return "\n".join("| " + " | ".join(line) + " |" for line in lines) + "\n"
+
+
+def forecasts(root: Path, args: list[str]) -> str:
+    """Per condition, the time-left errors and the ECE of each method that reports them, averaged over the group's tasks."""
+    parser = argparse.ArgumentParser(prog="forecasts")
+    parser.add_argument("group")
+    parser.add_argument("runs", nargs="+", type=Path)
+    parser.add_argument("--methods", type=lambda text: text.split(","))
+    options = parser.parse_args(args)
+    group, runs = options.group, options.runs
+    header = ["Input", "Method", "step left: MAE (s)", "task left: MAE (s)", "ECE (%)"]
+    lines = [header, ["---", "---", "---:", "---:", "---:"]]
+    for run in runs:
+        frame = pd.read_csv(root / run / "forecasts.csv", dtype={"condition": str})
+        results = read_results(root / run)
+        tasks = _group_tasks(results, group)
+        frame = frame[frame["task"].isin(tasks) & frame["online"].astype(bool)]
+        if options.methods is not None:
+            frame = frame[frame["method"].isin(options.methods)]
+        means = frame.groupby(["condition", "method"], sort=False)[["step_left_mae_s", "task_left_mae_s", "ece"]].mean()
+        for (condition, method), row in means.iterrows():
+            lines.append([_input(root / run, condition), method,
+                          _number(row.step_left_mae_s), _number(row.task_left_mae_s), _number(row.ece)])
+    return "\n".join("| " + " | ".join(line) + " |" for line in lines) + "\n"
+
+
+def table(root: Path, args: list[str]) -> str:
+    """A benchmark script's command and its measurements as they are (``results.csv`` of ``--out``)."""
+    (run,) = args
+    frame = pd.read_csv(root / run / "results.csv")
+    numeric = [pd.api.types.is_numeric_dtype(frame[c]) for c in frame.columns]
+    lines = [list(frame.columns), ["---:" if n else "---" for n in numeric]]
+    for _, row in frame.iterrows():
+        lines.append([_measurement(v) if n else str(v) for v, n in zip(row, numeric)])
+    body = "\n".join("| " + " | ".join(line) + " |" for line in lines)
+    return f"```bash\n{read_meta(root / run)['command']}\n```\n\n{body}\n"
+
+
+def _group_f1(run: Path, group: str) -> pd.Series:
+    """F1 of every (condition, method) in a column group of the run's paper table."""
+    frame = paper_table_frame(read_results(run))
+    column = f"{group} F1"
+    if column not in frame:
+        groups = sorted({c.removesuffix(" F1") for c in frame.columns if c.endswith(" F1")})
+        raise SystemExit(f"{run}: no column group {group!r}; it has {', '.join(groups)}")
+    return frame.set_index(["condition", "method"])[column]
+
+
+def _group_tasks(results: pd.DataFrame, group: str) -> list[str]:
+    """The tasks a column group of the paper table averages."""
+    if group in ("IKEA ASM", "IKEA-like (synthetic)"):
+        return list(results.loc[results["dataset"].str.endswith(IKEA_ASM), "task"].unique())
+    if group == "Average":
+        return list(results["task"].unique())
+    return [t for t in results["task"].unique() if task_title(t) == group]
+
+
+def _input(run: Path, condition: str) -> str:
+    """A condition as the tables name it: "noise 0.3", or the recognizer, "(soft)" for probabilities."""
+    config = read_meta(run)["config"]
+    if config["kind"] == "noise":
+        return f"noise {condition}"
+    return condition + (" (soft)" if config.get("soft") else "")
+
+
+def _number(value: float, decimals: int = 1, bold: bool = False) -> str:
+    if value is None or np.isnan(value):
+        return "–"
+    text = f"{value:.{decimals}f}"
+    return f"**{text}**" if bold else text
+
+
+def _measurement(value) -> str:
+    """A measurement as a README shows it: integers and large values with thousands separators, others to 1 decimal."""
+    if pd.isna(value):
+        return "–"
+    if float(value).is_integer() or abs(value) >= 1000:
+        return f"{value:,.0f}"
+    return f"{value:.2f}" if abs(value) < 1 else f"{value:.1f}"
+
+
 RENDERERS: dict[str, Callable[[Path, list[str]], str]] = {
     "paper": paper, "timing": timing, "speed": speed, "inspect": inspect,
+    "versus": versus, "ablations": ablations, "forecasts": forecasts, "table": table,
 }
 
 
@@ -171,10 +319,10 @@ def updated(text: str, root: Path) -> str:
 
 
 def keep(run: Path, name: str, root: Path) -> Path:
-    """Copy a run's ``results.csv`` and ``config.json`` to ``docs/runs/<name>/``."""
+    """Copy a run's ``results.csv`` and ``config.json`` (and ``forecasts.csv``, if any) to ``docs/runs/<name>/``."""
     target = root / "docs" / "runs" / name
     target.mkdir(parents=True, exist_ok=True)
-    for file in KEPT:
+    for file in (*KEPT, *(f for f in KEPT_IF_PRESENT if (run / f).exists())):
         shutil.copyfile(run / file, target / file)
     return target
 

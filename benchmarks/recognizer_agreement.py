@@ -1,22 +1,24 @@
 """How often a recognizer's output agrees with the step's action: what any tracker fed it has to work with.
 
-    python benchmarks/recognizer_agreement.py [--data ../shared/data] [--recognizers stgcn hcn i3d_rgb_dev3]
+    python benchmarks/recognizer_agreement.py [--data ../shared/data] [--recognizers stgcn hcn i3d_rgb_dev3] [--out DIR]
 
 For every recognizer, input kind (top-1, and the most probable action of the probability vector
 merged into the task's actions, as ``--soft`` feeds it) and task, over all trials it covers: the
 share of frames whose action is the action of the true step, and the same for the frames of each
-action's steps (its recall). Prints a Markdown table and the command line.
+action's steps (its recall). Prints a Markdown table and the command line; ``--out DIR`` also writes
+the table as a run folder (``results.csv`` and ``config.json``, :func:`stagetrack.run_folder.write_measurements`).
 """
 
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from stagetrack.datasets import open_data
+from stagetrack.run_folder import script_command, write_measurements
 from stagetrack.splits import trials_by_task
 
 
@@ -32,10 +34,12 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", default="../shared/data")
     parser.add_argument("--recognizers", nargs="+", default=["stgcn", "hcn", "i3d_rgb_dev3"])
+    parser.add_argument("--out", type=Path, help="run folder to write results.csv and config.json to")
     args = parser.parse_args(argv)
     folder = open_data(args.data)
     trials = folder.trials()
     print("| recognizer | input | task | frames agreeing (%) | per action (%) |\n| --- | --- | --- | ---: | --- |")
+    rows = []
     for name in args.recognizers:
         for soft in (False, True):
             outputs = folder.recognizer(name, trials, soft=soft)
@@ -45,9 +49,17 @@ def main(argv: list[str] | None = None) -> None:
                 observed = np.concatenate([outputs.observations(t) for t in group])
                 observed = observed.argmax(axis=1) if soft else observed
                 share, recall = agreement(ideal, observed, task.n_actions)
+                # A task's own actions, as many as it has: one text cell, not a column per action.
                 per_action = ", ".join(f"{task.action_names[a]} {100 * r:.0f}" for a, r in enumerate(recall) if r == r)
-                print(f"| {name} | {'soft (merged, most probable)' if soft else 'top-1'} | {task_name} | {100 * share:.0f} | {per_action} |")
-    print(f"\ncommand: {shlex.join(['python', *sys.argv])}")
+                rows.append({"recognizer": name, "input": "soft (merged, most probable)" if soft else "top-1",
+                             "task": task_name, "frames agreeing (%)": 100 * share, "per action (%)": per_action})
+                print(f"| {name} | {rows[-1]['input']} | {task_name} | {100 * share:.0f} | {per_action} |")
+    command = script_command(__file__, sys.argv[1:])
+    print(f"\ncommand: {command}")
+    if args.out is not None:
+        notes = ["frames agreeing: share of all the frames of the task's trials the recognizer covers whose observed "
+                 "action is the true step's; per action: that share for the frames of each action's steps (recall)"]
+        write_measurements(args.out, rows, command, notes, data=args.data, recognizers=args.recognizers)
 
 
 if __name__ == "__main__":

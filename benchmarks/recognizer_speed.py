@@ -1,6 +1,6 @@
 """Speed of the ST-GCN recognizer on the CPU: live prediction at every camera frame, and training throughput.
 
-    python benchmarks/recognizer_speed.py [--data ../shared/data] [--frames 300] [--train-windows 128]
+    python benchmarks/recognizer_speed.py [--data ../shared/data] [--frames 300] [--train-windows 128] [--out DIR]
 
 Runs the paper-sized network (64-128-256 channels) on the real HA4M ``UpSkel`` skeletons of the
 data folder (synthetic skeletons, labelled so, when there are none). Its weights come from one
@@ -15,7 +15,9 @@ short training epoch: speed does not depend on them. Measures
   HA4M's full release (the training trials of ``train.split1.bundle``; recording length as the
   mean of the trials here) at the default one window per 0.5 s of recording.
 
-Prints Markdown tables and the machine load. Each rate is given per second of wall time and per
+Prints Markdown tables and the machine load; ``--out DIR`` also writes each table as a run folder
+(``results.csv`` and ``config.json``, :func:`stagetrack.run_folder.write_measurements`):
+``DIR/inference`` and ``DIR/training``. Each rate is given per second of wall time and per
 second of the process's CPU time: on a shared machine the first falls with the load, the second
 says what a core of its own would give (for one thread; with two, CPU time adds up both).
 """
@@ -24,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shlex
 import sys
 import time
 from pathlib import Path
@@ -34,42 +35,87 @@ import torch
 
 from stagetrack.recognition import SkeletonRecognizer, SkeletonTrial
 from stagetrack.recognition.online import OnlineRecognizer
+from stagetrack.run_folder import script_command, write_measurements
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 CLASSES = {i: f"class {i}" for i in range(13)}
 
 
+LIVE = "live, one 3 s window per 30 fps frame (15 fps, 45 frames)"
+#: (threads, bfloat16) of each live inference setting.
+LIVE_SETTINGS = ((1, False), (2, False), (1, True))
+#: (network fps, batch size) of each training setting.
+TRAINING_SETTINGS = ((15.0, 16), (15.0, 64), (30.0, 64))
+
+
 def main() -> None:
+    """Time live and batch inference and training, print the tables and, with ``--out``, write them."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
     parser.add_argument("--frames", type=int, default=300, help="frames fed to the live recognizer per setting")
     parser.add_argument("--train-windows", type=int, default=128, help="training windows timed per setting")
+    parser.add_argument("--out", type=Path, help="folder to write the run folders inference/ and training/ to")
     args = parser.parse_args()
-    print(f"`python {shlex.join(sys.argv)}`; load average before: {os.getloadavg()[0]:.2f}\n")
+    command, load_before = script_command(__file__, sys.argv[1:]), os.getloadavg()[0]
+    print(f"`{command}`; load average before: {load_before:.2f}\n")
     trials, where = _trials(args.data)
     print(f"skeletons: {where}\n")
 
-    recognizer = _briefly_trained(trials[0], fps=15.0)
+    inference = _inference_rows(trials[0], args.frames)
     print("| inference | threads | windows/s (wall) | windows/s (CPU) |\n| --- | ---: | ---: | ---: |")
-    for threads, bfloat16 in ((1, False), (2, False), (1, True)):
-        torch.set_num_threads(threads)
-        wall, cpu = _rates(args.frames, lambda: _live(recognizer, trials[0], args.frames, bfloat16))
-        what = "live, one 3 s window per 30 fps frame (15 fps, 45 frames)" + (", bfloat16" if bfloat16 else "")
-        print(f"| {what} | {threads} | {wall:,.1f} | {cpu:,.1f} |")
-    torch.set_num_threads(1)
-    part = SkeletonTrial(trials[0].name, _head(trials[0], args.frames), trials[0].fps, trials[0].labels[: args.frames])
-    wall, cpu = _rates(args.frames, lambda: recognizer.predict_proba(part))
-    print(f"| batch prediction of a recording (`har predict`) | 1 | {wall:,.1f} | {cpu:,.1f} |")
+    for row in inference:
+        print("| {} | {} | {:,.1f} | {:,.1f} |".format(*row.values()))
 
+    windows = _release_seconds(args.data, trials) / SkeletonRecognizer().stride_s
+    training = _training_rows(trials, args.train_windows, windows)
     print(
         "\n| training, 1 thread (network fps, batch) | windows/s (wall) | windows/s (CPU) "
         "| one epoch of the HA4M full release at the CPU rate |\n| --- | ---: | ---: | ---: |"
     )
-    windows = _release_seconds(args.data, trials) / SkeletonRecognizer().stride_s
-    for fps, batch in ((15.0, 16), (15.0, 64), (30.0, 64)):
-        wall, cpu = _rates(args.train_windows, lambda: _train(trials, fps, batch, args.train_windows))
-        print(f"| {fps:g} fps, batch {batch} | {wall:,.1f} | {cpu:,.1f} | {windows / cpu / 60:,.0f} min ({windows:,.0f} windows) |")
-    print(f"\nload average after: {os.getloadavg()[0]:.2f}")
+    for row in training:
+        fps, batch, wall, cpu, minutes = row.values()
+        print(f"| {fps:g} fps, batch {batch} | {wall:,.1f} | {cpu:,.1f} | {minutes:,.0f} min ({windows:,.0f} windows) |")
+    load_after = os.getloadavg()[0]
+    print(f"\nload average after: {load_after:.2f}")
+    if args.out is not None:
+        meta = {"skeletons": where, "frames": args.frames, "train_windows": args.train_windows,
+                "load_average_before": load_before, "load_average_after": load_after}
+        notes = ["synthetic skeletons: no HA4M UpSkel skeletons were found"] if where.startswith("synthetic") else []
+        write_measurements(args.out / "inference", inference, command, notes, **meta)
+        stride = SkeletonRecognizer().stride_s
+        epoch = (f"one epoch of the HA4M full release: {windows:,.0f} windows, one per {stride:g} s of recording over "
+                 "the training trials of train.split1.bundle, at the mean length of the trials here")
+        write_measurements(args.out / "training", training, command, [*notes, epoch], threads=1,
+                           ha4m_epoch_windows=windows, **meta)
+
+
+def _inference_rows(trial: SkeletonTrial, frames: int) -> list[dict]:
+    """Windows per second of live inference in each setting, then of batch prediction of a recording."""
+    recognizer = _briefly_trained(trial, fps=15.0)
+    rows = []
+    for threads, bfloat16 in LIVE_SETTINGS:
+        torch.set_num_threads(threads)
+        wall, cpu = _rates(frames, lambda: _live(recognizer, trial, frames, bfloat16))
+        rows.append(_inference_row(LIVE + (", bfloat16" if bfloat16 else ""), threads, wall, cpu))
+    torch.set_num_threads(1)
+    part = SkeletonTrial(trial.name, _head(trial, frames), trial.fps, trial.labels[:frames])
+    wall, cpu = _rates(frames, lambda: recognizer.predict_proba(part))
+    rows.append(_inference_row("batch prediction of a recording (`har predict`)", 1, wall, cpu))
+    return rows
+
+
+def _inference_row(what: str, threads: int, wall: float, cpu: float) -> dict:
+    return {"inference": what, "threads": threads, "windows/s (wall)": wall, "windows/s (CPU)": cpu}
+
+
+def _training_rows(trials: list[SkeletonTrial], n_windows: int, epoch_windows: float) -> list[dict]:
+    """Training windows per second on one thread in each setting, and the minutes of one HA4M epoch at the CPU rate."""
+    rows = []
+    for fps, batch in TRAINING_SETTINGS:
+        wall, cpu = _rates(n_windows, lambda: _train(trials, fps, batch, n_windows))
+        rows.append({"network fps": fps, "batch": batch, "windows/s (wall)": wall, "windows/s (CPU)": cpu,
+                     "one HA4M epoch at the CPU rate (min)": epoch_windows / cpu / 60})
+    return rows
 
 
 def _trials(data: Path) -> tuple[list[SkeletonTrial], str]:

@@ -25,22 +25,18 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
-import os
-import shlex
 import sys
 import time
 from pathlib import Path
 from types import MethodType
 
 import numpy as np
-import pandas as pd
 from threadpoolctl import threadpool_limits
 
 from stagetrack.durations import fit_durations
 from stagetrack.errors import DataError
 from stagetrack.observations import add_noise
-from stagetrack.run_folder import package_versions
+from stagetrack.run_folder import script_command, write_measurements
 from stagetrack.task import Task, load_task
 from stagetrack.trackers import TRACKERS, Tracker, make_tracker
 from stagetrack.trackers.baseline import CONFIRMING_FRAMES, _RuleTracker
@@ -184,7 +180,6 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> None:
     """Time every requested method and print the table, the notes and the command line."""
     args = parse_args(argv)
-    load = os.getloadavg()[0]
     rng = np.random.default_rng(args.seed)
     task = load_task(args.task)
     trials = [walk_trial(task, f"speed-{i}", rng) for i in range(N_TRAINING_TRIALS)]
@@ -204,7 +199,7 @@ def main(argv: list[str] | None = None) -> None:
             rows += timed(tracker, inputs, args.repeats)
 
     # As it is rerun from the repository root, wherever this copy of the script lies.
-    command = shlex.join(["python", f"benchmarks/{Path(__file__).name}", *sys.argv[1:]])
+    command = script_command(__file__, sys.argv[1:])
     print(f"{task.name}: {args.frames} frames, {task.n_steps} steps, {task.n_actions} actions, one thread\n")
     print("| method | input | frames/s | input check |\n| --- | --- | ---: | ---: |")
     for row in rows:
@@ -214,13 +209,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"\n- {note}")
     print(f"\ncommand: {command}")
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        pd.DataFrame(rows).to_csv(args.out / "results.csv", index=False)
-        meta = {"command": command, "task": task.name, "frames": args.frames, "repeats": args.repeats,
-                "notes": notes, "versions": package_versions(), "cpu_count": os.cpu_count(),
-                "load_average_1min": load}
-        (args.out / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
-
+        write_measurements(args.out, rows, command, notes, task=task.name, frames=args.frames, repeats=args.repeats)
 
 if __name__ == "__main__":
     main()

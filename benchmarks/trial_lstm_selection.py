@@ -1,7 +1,7 @@
 """How the trial LSTM's settings were chosen: candidates scored on validation trials only.
 
     python benchmarks/trial_lstm_selection.py [--data ../shared/data] [--split-seeds 3] [--jobs 2]
-        [--recognizer stgcn [--soft]] CANDIDATE_JSON [CANDIDATE_JSON ...]
+        [--recognizer stgcn [--soft]] [--out DIR] CANDIDATE_JSON [CANDIDATE_JSON ...]
 
 Each candidate is a JSON object of ``trial-lstm`` parameters over the defaults, e.g.
 ``'{"rate_hz": 5}'``. For every split seed and IKEA ASM Lack task (the tasks with validation
@@ -11,14 +11,14 @@ and scores the split's *validation* trials: macro F1 on simulated input at the b
 levels, drawn with another seed than the early-stopping draw (or, with ``--recognizer``, on the
 recognizer's outputs of the validation trials, next to ``baseline-prob`` on the same input). No
 test trial is read. Prints one Markdown row per candidate: mean F1 over splits, tasks and
-validation trials, per noise level, and the mean training time.
+validation trials, per noise level, and the mean training time; ``--out DIR`` also writes the table
+as a run folder (``results.csv`` and ``config.json``, :func:`stagetrack.run_folder.write_measurements`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import shlex
 import sys
 import time
 from pathlib import Path
@@ -31,6 +31,7 @@ from stagetrack.datasets import open_data
 from stagetrack.durations import fit_durations
 from stagetrack.metrics import macro_f1
 from stagetrack.observations import SimulatedNoise, simulated_input
+from stagetrack.run_folder import script_command, write_measurements
 from stagetrack.splits import split_tasks
 from stagetrack.trackers import make_tracker
 from stagetrack.trackers.trial_lstm import VALIDATION_NOISE
@@ -66,6 +67,7 @@ def score(params: dict, data: Path, split_seed: int, task: str, recognizer: str 
 
 
 def main() -> None:
+    """Score every candidate on every split seed and task; print a row per candidate and, with ``--out``, write them."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("candidates", nargs="+", type=json.loads)
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
@@ -73,23 +75,47 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--recognizer", default=None)
     parser.add_argument("--soft", action="store_true")
+    parser.add_argument("--out", type=Path, help="run folder to write results.csv and config.json to")
     args = parser.parse_args()
-    print(f"command: python {shlex.join(sys.argv)}\n")
+    command = script_command(__file__, sys.argv[1:])
+    print(f"command: {command}\n")
     header = "recognizer outputs (baseline-prob)" if args.recognizer else " | ".join(map(str, VALIDATION_NOISE)) + " | mean"
     print(f"| candidate | {header} | training time (s) |")
     print("|---|" + ("---:|" * (1 if args.recognizer else len(VALIDATION_NOISE) + 1)) + "---:|")
     jobs = [(seed, task) for seed in range(args.split_seeds) for task in TASKS]
+    rows = []
     for params in args.candidates:
         results = Parallel(n_jobs=args.jobs)(
             delayed(score)(params, args.data, seed, task, args.recognizer, args.soft) for seed, task in jobs
         )
-        seconds = np.mean([r["seconds"] for r in results])
-        per_input = {k: np.mean([r["f1"][k] for r in results]) for k in results[0]["f1"]}
-        if args.recognizer:
-            cells = f"{next(iter(per_input.values())):.1f} ({np.mean([r['baseline'] for r in results]):.1f})"
-        else:
-            cells = " | ".join(f"{v:.1f}" for v in per_input.values()) + f" | {np.mean(list(per_input.values())):.1f}"
-        print(f"| `{json.dumps(params)}` | {cells} | {seconds:.0f} |", flush=True)
+        row = candidate_row(params, results, args.recognizer is not None)
+        rows.append(row)
+        scores = list(row.values())[1:-1]
+        cells = f"{scores[0]:.1f} ({scores[1]:.1f})" if args.recognizer else " | ".join(f"{v:.1f}" for v in scores)
+        print(f"| `{row['candidate']}` | {cells} | {row['mean training time (s)']:.0f} |", flush=True)
+    if args.out is not None:
+        notes = ["macro F1 (%) of the split's validation trials, mean over split seeds, Lack tasks and trials; "
+                 "no test trial is read"]
+        inputs = {"recognizer": args.recognizer, "soft": args.soft} if args.recognizer else {
+            "noise": list(VALIDATION_NOISE), "noise_seed": SCORE_SEED}
+        write_measurements(args.out, rows, command, notes, data=args.data, split_seeds=args.split_seeds, tasks=TASKS,
+                           **inputs)
+
+
+def candidate_row(params: dict, results: list[dict], recognizer: bool) -> dict:
+    """A candidate's line of the table: its parameters, mean validation F1 per input, the mean training time.
+
+    The inputs are the noise levels, then their mean; or a recognizer's outputs, then baseline-prob's F1 on them.
+    """
+    per_input = {k: float(np.mean([r["f1"][k] for r in results])) for k in results[0]["f1"]}
+    if recognizer:
+        scores = {"trial-lstm F1 (%)": next(iter(per_input.values())),
+                  "baseline-prob F1 (%)": float(np.mean([r["baseline"] for r in results]))}
+    else:
+        scores = {f"noise {k} F1 (%)": v for k, v in per_input.items()}
+        scores["mean F1 (%)"] = float(np.mean(list(per_input.values())))
+    seconds = float(np.mean([r["seconds"] for r in results]))
+    return {"candidate": json.dumps(params)} | scores | {"mean training time (s)": seconds}
 
 
 if __name__ == "__main__":

@@ -88,3 +88,25 @@ def test_a_change_of_labels_is_a_change_of_training_data(nn_toy):
     relabelled = make_trial(task, trials[0].name, trials[0].actions[::-1].copy(), task.fps)
     assert trial_fingerprint(relabelled) != trial_fingerprint(trials[0])
     assert trial_fingerprint(trials[0]) == trial_fingerprint(make_trial(task, trials[0].name, trials[0].actions, task.fps))
+
+
+@pytest.mark.nn
+def test_the_networks_of_the_synthetic_default_are_shipped_and_current():
+    """The shipped networks are exactly those `stagetrack reproduce` would train with this code and these parameters."""
+    from stagetrack.config import load_config
+    from stagetrack.experiments import _fit_groups, input_conditions, load_trials
+    from stagetrack.nn.store import SHIPPED_MODELS, model_file
+    from stagetrack.splits import split_tasks
+    from stagetrack.trackers import make_tracker
+
+    config = load_config(None, kind="noise")
+    trials, _ = load_trials(config)
+    splits = {seed: split_tasks(trials, config.split, seed) for seed in range(config.split_seeds)}
+    wanted = set()
+    for group in _fit_groups(config, splits, input_conditions(config, None, trials, [])):
+        for fit in group.fits if group.trains_network else ():
+            tracker = make_tracker(fit.method, group.durations[fit.task], **config.method_params.get(fit.method, {}))
+            path, _ = model_file(tracker, group.train, SHIPPED_MODELS, fit.source)
+            wanted |= {path.name, path.with_suffix(".json").name}
+    shipped = {p.name for p in SHIPPED_MODELS.iterdir()} if SHIPPED_MODELS.exists() else set()
+    assert wanted and shipped == wanted, "rerun: stagetrack reproduce --models src/stagetrack/builtin/models"

@@ -61,7 +61,8 @@ def test_kept_runs_are_small_and_every_one_is_quoted():
     kept = {str(p.relative_to(ROOT)) for p in (ROOT / "docs" / "runs").iterdir() if p.is_dir()}
     assert kept == quoted
     for run in kept:
-        assert sorted(p.name for p in (ROOT / run).iterdir()) == sorted(readme_tables.KEPT), run
+        files = {p.name for p in (ROOT / run).iterdir()}
+        assert set(readme_tables.KEPT) <= files <= {*readme_tables.KEPT, *readme_tables.KEPT_IF_PRESENT}, run
 
 
 def test_every_table_with_figures_is_generated():
@@ -117,3 +118,45 @@ def per_trial_run(tmp_path):
     result.per_trial.to_csv(run / "per_trial.csv", index=False)  # not kept
     (run / "config.json").write_text(json.dumps({"command": "stagetrack bench noise --methods baseline"}))
     return run
+
+
+@pytest.fixture(scope="module")
+def hsmm_run(tmp_path_factory):
+    """A tiny synthetic run of a paper method, the offline reference, hsmm and a variant, written as a run folder."""
+    from stagetrack.config import load_config
+    from stagetrack.experiments import run_benchmark
+    from stagetrack.run_folder import write_run
+
+    out = tmp_path_factory.mktemp("runs") / "hsmm"
+    config = load_config(
+        None, methods=["baseline", "hmm-viterbi", "hsmm", "hsmm[skips=false]"], noise=[0.0, 0.3], seeds=1,
+        tasks=["lack_side_table", "lack_tv_bench"], synthetic_trials=5, n_jobs=1, out=out,
+    )
+    return write_run(run_benchmark(config, progress=False), config, "stagetrack bench noise --tiny")
+
+
+def test_versus_gives_the_error_ratio_against_the_best_online_paper_method(hsmm_run):
+    text = readme_tables.versus(hsmm_run.parent, ["IKEA-like (synthetic)", hsmm_run.name, "--methods", "hsmm"])
+    frame = readme_tables.paper_table_frame(readme_tables.read_results(hsmm_run)).set_index(["condition", "method"])
+    f1 = frame["IKEA-like (synthetic) F1"]
+    row = next(line for line in text.splitlines() if line.startswith("| noise 0.3 |")).split(" | ")
+    best, ours = f1[("0.3", "baseline")], f1[("0.3", "hsmm")]
+    assert row[1] == f"baseline {best:.1f}" and row[2].strip("*") == f"{ours:.1f}"
+    assert row[3] == f"{(100 - ours) / (100 - best):.2f}" and row[4].rstrip(" |") == f"{f1[('0.3', 'hmm-viterbi')]:.1f}"
+
+
+def test_ablations_and_forecasts_render_every_variant_and_forecasting_method(hsmm_run):
+    ablations = readme_tables.ablations(hsmm_run.parent, ["Average", "hsmm", hsmm_run.name])
+    assert ablations.splitlines()[0] == "| Variant | noise 0.0 | noise 0.3 |"
+    assert [line.split(" | ")[0] for line in ablations.splitlines()[2:]] == ["| `hsmm`", "| `hsmm[skips=false]`"]
+    forecasts = readme_tables.forecasts(hsmm_run.parent, ["IKEA-like (synthetic)", hsmm_run.name])
+    assert {line.split(" | ")[1] for line in forecasts.splitlines()[2:]} == {"hsmm", "hsmm[skips=false]"}
+
+
+def test_table_prints_a_scripts_measurements_with_its_command(tmp_path):
+    from stagetrack.run_folder import write_measurements
+
+    write_measurements(tmp_path / "m", [{"method": "hsmm", "frames/s": 12345.6, "share (%)": 0.25}], "python benchmarks/x.py")
+    assert readme_tables.table(tmp_path, ["m"]) == (
+        "```bash\npython benchmarks/x.py\n```\n\n| method | frames/s | share (%) |\n| --- | ---: | ---: |\n| hsmm | 12,346 | 0.25 |\n"
+    )

@@ -176,7 +176,7 @@ def write_ha4m_like_folder(root, n_trials=3, frames_per_action=6):
 
 
 def test_crossval_outputs_feed_bench_har(tmp_path):
-    """skeletons -> `har crossval` -> predictions/<name>.probs.npz + .json -> `bench har` reads them as released outputs."""
+    """skeletons -> `har crossval` -> predictions/<name>.probs.npz + .json, scores/ -> `bench har` reads them as released outputs."""
     data = tmp_path / "ha4m"
     write_ha4m_like_folder(data)
     run = tmp_path / "run"
@@ -185,8 +185,15 @@ def test_crossval_outputs_feed_bench_har(tmp_path):
     assert result.exit_code == 0, result.output
     written = np.load(run / "predictions" / "stgcn-loto.probs.npz")
     assert sorted(written.files) == ["IDU900V001", "IDU900V002", "IDU900V003"] and written["IDU900V001"].shape == (84, 13)
-    record = json.loads((run / "crossval.json").read_text())
+    record = json.loads((run / "scores" / "config.json").read_text())
     assert len(record["rotations"]) == 3 and record["params"]["width"] == 0.0625
+    assert record["command"].startswith("stagetrack ")
+    import pandas as pd
+
+    scores = pd.read_csv(run / "scores" / "results.csv")
+    assert list(scores["held-out trial"]) == ["IDU900V001", "IDU900V002", "IDU900V003", "mean"]
+    assert list(scores["frames"][:3]) == [84, 84, 84]
+    assert scores["macro F1 (%)"].iloc[3] == pytest.approx(scores["macro F1 (%)"][:3].mean())
 
     from stagetrack.datasets import open_data
 
@@ -206,8 +213,6 @@ def test_crossval_outputs_feed_bench_har(tmp_path):
         "--methods", "baseline,hmm", "--jobs", "1", "--out", str(tmp_path / "bench"),
     ])
     assert bench.exit_code == 0, bench.output
-    import pandas as pd
-
     results = pd.read_csv(tmp_path / "bench" / "results.csv")
     assert set(results["condition"]) == {"stgcn-loto"} and set(results["method"]) == {"baseline", "hmm"}
 

@@ -24,10 +24,12 @@ from __future__ import annotations
 import json
 import os
 import platform
+import shlex
 import time
 from importlib import metadata
 from pathlib import Path
 
+import pandas as pd
 from joblib import Parallel, delayed
 from rich.console import Console
 
@@ -48,6 +50,27 @@ from stagetrack.reports.forecasts import f1_vs_lag_figure, lag_variants, reliabi
 from stagetrack.reports.tables import condition_title, method_label
 
 VERSIONED_PACKAGES = ("stagetrack", "numpy", "scipy", "scikit-learn", "hmmlearn", "pandas", "torch")
+
+
+def write_measurements(out: Path, rows: list[dict] | pd.DataFrame, command: str, notes: list[str] = (), **meta) -> Path:
+    """Write a benchmark script's measurements as a small run folder: ``results.csv`` and ``config.json``.
+
+    ``command`` reruns the script from the repository root; ``config.json`` also records ``notes``,
+    package versions, the cores and the machine's load, and any other ``meta``. This is the format
+    ``benchmarks/readme_tables.py`` renders into the README.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    pd.DataFrame(rows).to_csv(out / "results.csv", index=False)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    record = {"command": command, "notes": list(notes), "versions": package_versions(), "cpu_count": os.cpu_count(),
+              "load_average_1min": load, **meta}
+    (out / "config.json").write_text(json.dumps(record, indent=2, default=str) + "\n")
+    return out
+
+
+def script_command(script: str, argv: list[str]) -> str:
+    """How to rerun a benchmark script from the repository root: ``python benchmarks/NAME.py ARGS``."""
+    return shlex.join(["python", f"benchmarks/{Path(script).name}", *argv])
 
 
 def package_versions() -> dict[str, str]:

@@ -148,6 +148,7 @@ def har_crossval(
     """Leave one trial out: train on the others, predict it, for every trial; write all out-of-fold predictions."""
     from stagetrack.datasets.recognizers import write_outputs
     from stagetrack.recognition.crossval import leave_one_trial_out
+    from stagetrack.run_folder import write_measurements
 
     folder, trials, classes = _open(data, layout, tasks, pose_root)
     skeletons = _read_skeletons(folder, trials, layout, pose_root)
@@ -159,10 +160,12 @@ def har_crossval(
     write_outputs(out / "predictions", name, result.probabilities, classes, details)
     table = result.table()
     (out / "crossval.md").write_text(f"```\n{command_line()}\n```\n\n{table}")
-    record = {"command": command_line(), "params": settings, "rotations": result.rotations, "mean": result.summary()}
-    (out / "crossval.json").write_text(json.dumps(record, indent=2) + "\n")
+    notes = [f"leave one trial out over {len(trials)} trials: each rotation trains on the others and scores the "
+             "held-out trial's frames (macro F1 over the classes in its truth or prediction); the mean is over rotations"]
+    write_measurements(out / "scores", result.scores(), command_line(), notes, data=data, layout=layout,
+                       params=settings, rotations=result.rotations)
     print(table)
-    written = f"{out / 'predictions' / name}.{{json,probs.npz}}, crossval.md, crossval.json"
+    written = f"{out / 'predictions' / name}.{{json,probs.npz}}, crossval.md, scores/results.csv, scores/config.json"
     console.print(f"[green]wrote[/green] {written}", highlight=False)
     console.print(f"next: stagetrack bench har --data {data} --predictions {out / 'predictions' / name}", highlight=False)
 

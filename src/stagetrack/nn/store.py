@@ -3,7 +3,10 @@
 A model's key hashes what its training depended on (method, task, training trials — by name and
 by a digest of their labels, so that a change of ground truth is a change of data — and the
 training hyper-parameters), so a benchmark rerun on the same split reuses the saved model and any
-change of data or parameters trains a new one. This module does not import torch.
+change of data or parameters trains a new one. Models are also looked up, read-only, in
+:data:`SHIPPED_MODELS`: the networks of the synthetic default, shipped with the package so that the
+out-of-the-box demo does not spend minutes training what every fresh clone would train alike.
+This module does not import torch.
 """
 
 from __future__ import annotations
@@ -15,6 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from stagetrack.trial import Trial
+
+#: Networks shipped with the package (those of ``stagetrack reproduce`` on the synthetic default).
+SHIPPED_MODELS = Path(__file__).resolve().parents[1] / "builtin" / "models"
 
 
 def model_key(method: str, task_name: str, train_names: Sequence[str], params: dict[str, Any]) -> str:
@@ -56,17 +62,23 @@ def load_or_fit(
     keeps its inference settings. ``source`` is the input source the tracker is fitted under
     (:meth:`~stagetrack.trackers.base.Tracker.fit`); its :meth:`input_key`, when not None, is part
     of the model's key. ``data_dir``, ``split_seed`` and ``split`` only go into a newly saved model's
-    description.
+    description. A model found in :data:`SHIPPED_MODELS` is loaded from there.
     """
+    path, input_key = model_file(tracker, trials, models_dir, source)
+    for saved in (path, SHIPPED_MODELS / path.name):
+        if saved.exists():
+            return type(tracker).load(saved, tracker.fitted, **tracker.inference_settings())
+    tracker.fit(trials, validation=validation, source=source)
+    tracker.save(path, data_dir=data_dir, split_seed=split_seed, split=split, input_key=input_key)
+    return tracker
+
+
+def model_file(tracker: Any, trials: Sequence[Trial], models_dir: str | Path, source: Any = None) -> tuple[Path, Any]:
+    """Where ``tracker`` trained on ``trials`` under ``source`` is saved in ``models_dir``, and the source's input key."""
     fingerprints = [trial_fingerprint(t) for t in tracker.training_trials(trials)]
     params = tracker.training_params()
     input_key = type(tracker).input_key(source) if source is not None else None
     if input_key is not None:
         params = params | {"input": repr(input_key)}
     key = model_key(tracker.name, tracker.task.name, fingerprints, params)
-    path = model_path(models_dir, tracker.name, tracker.task.name, key)
-    if path.exists():
-        return type(tracker).load(path, tracker.fitted, **tracker.inference_settings())
-    tracker.fit(trials, validation=validation, source=source)
-    tracker.save(path, data_dir=data_dir, split_seed=split_seed, split=split, input_key=input_key)
-    return tracker
+    return model_path(models_dir, tracker.name, tracker.task.name, key), input_key

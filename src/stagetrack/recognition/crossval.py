@@ -64,19 +64,32 @@ class CrossValidation:
         """Mean accuracy and macro F1 over the rotations."""
         return {k: float(np.mean([r[k] for r in self.rotations])) for k in ("accuracy", "f1")}
 
-    def table(self) -> str:
-        """The rotations as a Markdown table."""
-        lines = [
-            "| held-out trial | trained on | epochs | optimiser steps | frame accuracy (%) | macro F1 (%) |",
-            "| --- | --- | ---: | ---: | ---: | ---: |",
-        ]
-        for r in self.rotations:
-            lines.append(
-                f"| {r['test']} | {', '.join(r['train'])} | {r['epochs']} | {r['steps']} | {r['accuracy']:.1f} | {r['f1']:.1f} |"
-            )
+    def scores(self) -> list[dict[str, Any]]:
+        """One row per rotation, then their mean: the columns of :meth:`table` and of a run folder's ``results.csv``."""
+        rows = [{
+            "held-out trial": r["test"], "trained on": ", ".join(r["train"]), "frames": r["frames"],
+            "epochs": r["epochs"], "optimiser steps": r["steps"], "frame accuracy (%)": r["accuracy"], "macro F1 (%)": r["f1"],
+        } for r in self.rotations]
         mean = self.summary()
-        lines.append(f"| mean | | | | {mean['accuracy']:.1f} | {mean['f1']:.1f} |")
+        return rows + [{"held-out trial": "mean", "frame accuracy (%)": mean["accuracy"], "macro F1 (%)": mean["f1"]}]
+
+    def table(self) -> str:
+        """The rotations and their mean as a Markdown table."""
+        rows = self.scores()
+        columns = list(rows[0])
+        lines = [
+            "| " + " | ".join(columns) + " |",
+            "| " + " | ".join("---" if isinstance(rows[0][c], str) else "---:" for c in columns) + " |",
+            *("| " + " | ".join(_cell(row.get(c)) for c in columns) + " |" for row in rows),
+        ]
         return "\n".join(lines) + "\n"
+
+
+def _cell(value: Any) -> str:
+    """A score with one decimal, a count or a name as it is, nothing as an empty cell."""
+    if value is None:
+        return ""
+    return f"{value:.1f}" if isinstance(value, float) else str(value)
 
 
 def leave_one_trial_out(
@@ -106,6 +119,7 @@ def leave_one_trial_out(
         result.rotations.append({
             "test": held_out.name,
             "train": [t.name for t in train],
+            "frames": held_out.n_frames,
             "epochs": len(recognizer.history_),
             "steps": recognizer.steps_,
             **scores,
