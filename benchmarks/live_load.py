@@ -1,7 +1,7 @@
 """Load test of the live service on loopback: N stations × R observations/s for D seconds through one process.
 
     python benchmarks/live_load.py [--stations 200] [--rate 30] [--duration 60] [--methods baseline-prob] [--out DIR]
-    python benchmarks/live_load.py --find-max [--methods baseline,baseline-prob,hmm,task-lstm,action-lstm] [--out DIR]
+    python benchmarks/live_load.py --find-max [--methods baseline,baseline-prob,hmm,hsmm,task-lstm,action-lstm,trial-lstm] [--out DIR]
 
 A ``stagetrack serve`` child process serves the stations (``--publish frame``: one state per
 observation, so that every observation's latency is seen); this process publishes every
@@ -49,7 +49,11 @@ P99_TARGET_MS = 10.0
 #: A count passes when the sending keeps this share of its pace, nothing is lost and p99 is within the target.
 RATE_SHARE = 0.99
 # Speed does not depend on how well a network learned: one epoch is enough to time it.
-FIT_PARAMS = {"task-lstm": {"epochs": 1}, "action-lstm": {"epochs": 1}}
+FIT_PARAMS = {
+    "task-lstm": {"epochs": 1, "min_steps": 0},
+    "action-lstm": {"epochs": 1, "min_steps": 0},
+    "trial-lstm": {"max_epochs": 1},
+}
 SERVICE_START_S = 120.0
 DRAIN_S = 30.0
 MAX_STATIONS = 3200

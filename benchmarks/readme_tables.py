@@ -210,7 +210,7 @@ def ablations(root: Path, args: list[str]) -> str:
     lines = [["Variant", *columns], ["---", *["---:"] * len(columns)]]
     for method, values in rows.items():
         shown = [values.get(c, np.nan) for c in columns]
-        cells = [_number(v) if method == base else ("–" if np.isnan(v) else f"{v:+.1f}".replace("-", "−")) for v in shown]
+        cells = [_number(v) if method == base else _change(v) for v in shown]
         lines.append([f"`{method}`", *cells])
     return "\n".join("| " + " | ".join(line) + " |" for line in lines) + "\n"
 
@@ -283,6 +283,13 @@ def _number(value: float, decimals: int = 1, bold: bool = False) -> str:
         return "–"
     text = f"{value:.{decimals}f}"
     return f"**{text}**" if bold else text
+
+
+def _change(value: float) -> str:
+    """A signed change to 1 decimal, with a true minus sign; one that rounds to zero is "0.0"."""
+    if np.isnan(value):
+        return "–"
+    return "0.0" if round(value, 1) == 0 else f"{value:+.1f}".replace("-", "−")
 
 
 def _measurement(value) -> str:

@@ -141,7 +141,9 @@ def _plots(
     if noise:
         jobs.append(("f1_vs_noise.png", f1_vs_noise_figure, (summary, config.seeds)))
     if result.calibration:
-        jobs.append(("reliability.png", reliability_figure, (result.calibration, noise)))
+        pooled = ", ".join(task.title or name for name, task in _tasks(result).items())
+        title = f"Calibration over the test frames of {pooled}"
+        jobs.append(("reliability.png", reliability_figure, (result.calibration, noise, title)))
     if lag_variants(summary):
         jobs.append(("f1_vs_lag.png", f1_vs_lag_figure, (summary, noise)))
     tasks = _tasks(result)

@@ -66,10 +66,11 @@ def forecast_table(summary: pd.DataFrame) -> str:
     return "\n".join("| " + " | ".join(line) + " |" for line in lines)
 
 
-def reliability_figure(calibration: dict[tuple[str, str, str], np.ndarray], noise: bool) -> Figure:
+def reliability_figure(calibration: dict[tuple[str, str, str], np.ndarray], noise: bool, title: str) -> Figure:
     """Accuracy against confidence per method, pooled over tasks: one panel per condition, the diagonal dashed.
 
-    ``noise``: the conditions are noise levels (else recognizers), for the panel titles.
+    ``noise``: the conditions are noise levels (else recognizers), for the panel titles; ``title``
+    names what was pooled (the tasks, labelled synthetic where they are).
 
     A marker's area is the share of frames in its confidence bin; bins with under 0.2 % of the
     frames are left out, since their accuracy is noise.
@@ -96,6 +97,7 @@ def reliability_figure(calibration: dict[tuple[str, str, str], np.ndarray], nois
         ax.legend(fontsize=7, loc="upper left")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("share of those frames where it is right")
+    figure.suptitle(title)
     return figure
 
 
