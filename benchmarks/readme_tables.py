@@ -246,7 +246,7 @@ def table(root: Path, args: list[str]) -> str:
     numeric = [pd.api.types.is_numeric_dtype(frame[c]) for c in frame.columns]
     lines = [list(frame.columns), ["---:" if n else "---" for n in numeric]]
     for _, row in frame.iterrows():
-        lines.append([_measurement(v) if n else str(v) for v, n in zip(row, numeric)])
+        lines.append([_measurement(v) if n else ("" if pd.isna(v) else str(v)) for v, n in zip(row, numeric)])
     body = "\n".join("| " + " | ".join(line) + " |" for line in lines)
     return f"```bash\n{read_meta(root / run)['command']}\n```\n\n{body}\n"
 
@@ -275,7 +275,7 @@ def _input(run: Path, condition: str) -> str:
     config = read_meta(run)["config"]
     if config["kind"] == "noise":
         return f"noise {condition}"
-    return condition + (" (soft)" if config.get("soft") else "")
+    return condition if not config.get("soft") or condition.endswith("(soft)") else f"{condition} (soft)"
 
 
 def _number(value: float, decimals: int = 1, bold: bool = False) -> str:

@@ -430,7 +430,7 @@ def _collect(outputs: list[tuple], methods: list[str], notes: list[str]) -> Benc
     per_trial = pd.DataFrame(rows)
     # Methods keep the configured order (the paper's), which the tables then follow.
     per_trial["method"] = pd.Categorical(per_trial["method"], categories=methods)
-    per_trial = per_trial.sort_values(["task", "noise", "condition", "method", "split_seed", "trial"])
+    per_trial = per_trial.sort_values(["task", "noise", "condition", "method", "split_seed", "noise_seed", "trial"])
     per_trial["method"] = per_trial["method"].astype(str)
     return BenchResult(per_trial.reset_index(drop=True), confusions, examples, notes, calibration=calibration)
 

@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping
 from itertools import cycle
 from pathlib import Path
@@ -97,7 +98,8 @@ def reliability_figure(calibration: dict[tuple[str, str, str], np.ndarray], nois
         ax.legend(fontsize=7, loc="upper left")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("share of those frames where it is right")
-    figure.suptitle(title)
+    # Wrapped to the figure's width: one panel holds about 40 characters of a 10 pt title.
+    figure.suptitle(textwrap.fill(title, 40 * len(conditions)), fontsize=10)
     return figure
 
 
