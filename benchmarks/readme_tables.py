@@ -49,7 +49,7 @@ import pandas as pd
 
 from stagetrack.config import OWN_METHODS, PAPER_METHODS
 from stagetrack.reports import paper_table, paper_table_frame
-from stagetrack.reports.tables import IKEA_ASM, task_title
+from stagetrack.reports.tables import column_groups
 from stagetrack.trackers import parse_method, tracker_class
 
 OFFLINE = "hmm-viterbi"
@@ -179,19 +179,19 @@ def versus(root: Path, args: list[str]) -> str:
     header += [f"{OFFLINE} (offline)"]
     lines = [header, ["---", "---", *["---:"] * (len(header) - 2)]]
     for run in options.runs:
-        f1 = _group_f1(root / run, options.group)
+        f1, label = _group_f1(root / run, options.group), _input_label(root / run)
         for condition, by_method in f1.groupby(level="condition", sort=False):
             by_method = by_method.droplevel("condition")
             paper_online = by_method[by_method.index.isin(ONLINE_PAPER_METHODS)].dropna()
             best = paper_online.idxmax()
-            cells = [_input(root / run, condition), f"{best} {paper_online[best]:.1f}"]
+            cells = [label(condition), f"{best} {paper_online[best]:.1f}"]
             for method in options.methods:
                 ours = by_method.get(method, np.nan)
                 ratio = (100 - ours) / (100 - paper_online[best])
                 cells += [_number(ours, bold=ours > paper_online[best]), _number(ratio, 2)]
             cells.append(_number(by_method.get(OFFLINE, np.nan)))
             lines.append(cells)
-    return "\n".join("| " + " | ".join(line) + " |" for line in lines) + "\n"
+    return _markdown(lines)
 
 
 def ablations(root: Path, args: list[str]) -> str:
@@ -199,10 +199,10 @@ def ablations(root: Path, args: list[str]) -> str:
     group, base, *runs = args
     columns, rows = [], {}
     for run in runs:
-        f1 = _group_f1(root / run, group)
+        f1, label = _group_f1(root / run, group), _input_label(root / run)
         for condition, by_method in f1.groupby(level="condition", sort=False):
             by_method = by_method.droplevel("condition")
-            columns.append(_input(root / run, condition))
+            columns.append(label(condition))
             for method in by_method.index:
                 if parse_method(method)[0] == base:
                     change = by_method[method] - (0 if method == base else by_method[base])
@@ -212,7 +212,7 @@ def ablations(root: Path, args: list[str]) -> str:
         shown = [values.get(c, np.nan) for c in columns]
         cells = [_number(v) if method == base else _change(v) for v in shown]
         lines.append([f"`{method}`", *cells])
-    return "\n".join("| " + " | ".join(line) + " |" for line in lines) + "\n"
+    return _markdown(lines)
 
 
 def forecasts(root: Path, args: list[str]) -> str:
@@ -227,16 +227,16 @@ def forecasts(root: Path, args: list[str]) -> str:
     lines = [header, ["---", "---", "---:", "---:", "---:"]]
     for run in runs:
         frame = pd.read_csv(root / run / "forecasts.csv", dtype={"condition": str})
-        results = read_results(root / run)
-        tasks = _group_tasks(results, group)
+        tasks = _group_tasks(root / run, read_results(root / run), group)
         frame = frame[frame["task"].isin(tasks) & frame["online"].astype(bool)]
         if options.methods is not None:
             frame = frame[frame["method"].isin(options.methods)]
         means = frame.groupby(["condition", "method"], sort=False)[["step_left_mae_s", "task_left_mae_s", "ece"]].mean()
+        label = _input_label(root / run)
         for (condition, method), row in means.iterrows():
-            lines.append([_input(root / run, condition), method,
+            lines.append([label(condition), method,
                           _number(row.step_left_mae_s), _number(row.task_left_mae_s), _number(row.ece)])
-    return "\n".join("| " + " | ".join(line) + " |" for line in lines) + "\n"
+    return _markdown(lines)
 
 
 def table(root: Path, args: list[str]) -> str:
@@ -247,35 +247,34 @@ def table(root: Path, args: list[str]) -> str:
     lines = [list(frame.columns), ["---:" if n else "---" for n in numeric]]
     for _, row in frame.iterrows():
         lines.append([_measurement(v) if n else ("" if pd.isna(v) else str(v)) for v, n in zip(row, numeric)])
-    body = "\n".join("| " + " | ".join(line) + " |" for line in lines)
-    return f"```bash\n{read_meta(root / run)['command']}\n```\n\n{body}\n"
+    return f"```bash\n{read_meta(root / run)['command']}\n```\n\n{_markdown(lines)}"
 
 
 def _group_f1(run: Path, group: str) -> pd.Series:
     """F1 of every (condition, method) in a column group of the run's paper table."""
-    frame = paper_table_frame(read_results(run))
-    column = f"{group} F1"
-    if column not in frame:
-        groups = sorted({c.removesuffix(" F1") for c in frame.columns if c.endswith(" F1")})
-        raise SystemExit(f"{run}: no column group {group!r}; it has {', '.join(groups)}")
-    return frame.set_index(["condition", "method"])[column]
+    results = read_results(run)
+    _group_tasks(run, results, group)
+    return paper_table_frame(results).set_index(["condition", "method"])[f"{group} F1"]
 
 
-def _group_tasks(results: pd.DataFrame, group: str) -> list[str]:
-    """The tasks a column group of the paper table averages."""
-    if group in ("IKEA ASM", "IKEA-like (synthetic)"):
-        return list(results.loc[results["dataset"].str.endswith(IKEA_ASM), "task"].unique())
-    if group == "Average":
-        return list(results["task"].unique())
-    return [t for t in results["task"].unique() if task_title(t) == group]
+def _group_tasks(run: Path, results: pd.DataFrame, group: str) -> list[str]:
+    """The tasks that a column group of the run's paper table averages; exits when the run has no such group."""
+    groups = column_groups(results)
+    if group not in groups:
+        raise SystemExit(f"{run}: no column group {group!r}; it has {', '.join(sorted(groups))}")
+    return groups[group]
 
 
-def _input(run: Path, condition: str) -> str:
-    """A condition as the tables name it: "noise 0.3", or the recognizer, "(soft)" for probabilities."""
-    config = read_meta(run)["config"]
-    if config["kind"] == "noise":
-        return f"noise {condition}"
-    return condition if not config.get("soft") or condition.endswith("(soft)") else f"{condition} (soft)"
+def _input_label(run: Path) -> Callable[[str], str]:
+    """How the tables name a condition of the run: "noise 0.3", or the recognizer as the run names it ("stgcn (soft)")."""
+    if read_meta(run)["config"]["kind"] == "noise":
+        return lambda condition: f"noise {condition}"
+    return str
+
+
+def _markdown(lines: list[list[str]]) -> str:
+    """A Markdown pipe table of the header, alignment and body rows."""
+    return "\n".join("| " + " | ".join(line) + " |" for line in lines) + "\n"
 
 
 def _number(value: float, decimals: int = 1, bold: bool = False) -> str:

@@ -60,23 +60,36 @@ def paper_table_frame(summary: pd.DataFrame) -> pd.DataFrame:
     rows = _in_condition_order(summary.drop_duplicates(["condition", "method"]))
     rows = rows[["condition", "method", "online"]]
     index = pd.MultiIndex.from_frame(rows[["condition", "method"]])
-    tasks = list(dict.fromkeys(summary["task"]))
     by_task = summary.set_index(["task", "condition", "method"])
-    groups = {task_title(t): by_task.loc[t].reindex(index) for t in tasks}
-    # Synthetic IKEA-like tasks ("synthetic-ikea_asm") get the same average, under another name.
-    ikea_rows = summary["dataset"].str.endswith(IKEA_ASM)
-    ikea = summary.loc[ikea_rows, "task"].unique()
-    if len(ikea) >= 2:
-        real = bool((summary.loc[ikea_rows, "dataset"] == IKEA_ASM).all())
-        groups["IKEA ASM" if real else "IKEA-like (synthetic)"] = _mean_over_tasks([groups[task_title(t)] for t in ikea])
-    if len(tasks) >= 2:
-        groups["Average"] = _mean_over_tasks([groups[task_title(t)] for t in tasks])
+    groups = {}
+    for title, tasks in column_groups(summary).items():
+        per_task = [by_task.loc[t].reindex(index) for t in tasks]
+        groups[title] = per_task[0] if len(tasks) == 1 else _mean_over_tasks(per_task)
     table = rows.reset_index(drop=True)
     for title, values in groups.items():
         for metric, label in (("acc", "Acc"), ("f1", "F1")):
             table[f"{title} {label}"] = values[metric].to_numpy()
             table[f"{title} {label} std"] = values[f"{metric}_std"].to_numpy()
     return table
+
+
+def column_groups(summary: pd.DataFrame) -> dict[str, list[str]]:
+    """The column groups of the paper table and the tasks each averages.
+
+    Every task (by title), then "IKEA ASM" (the IKEA ASM tasks, when there are at least two;
+    "IKEA-like (synthetic)" for synthetic ones) and "Average" (every task, when there are at least two).
+    """
+    tasks = list(dict.fromkeys(summary["task"]))
+    groups = {task_title(t): [t] for t in tasks}
+    # Synthetic IKEA-like tasks ("synthetic-ikea_asm") get the same average, under another name.
+    ikea_rows = summary["dataset"].str.endswith(IKEA_ASM)
+    ikea = list(summary.loc[ikea_rows, "task"].unique())
+    if len(ikea) >= 2:
+        real = bool((summary.loc[ikea_rows, "dataset"] == IKEA_ASM).all())
+        groups["IKEA ASM" if real else "IKEA-like (synthetic)"] = ikea
+    if len(tasks) >= 2:
+        groups["Average"] = tasks
+    return groups
 
 
 def paper_table(summary: pd.DataFrame, markdown: bool = True) -> str:
