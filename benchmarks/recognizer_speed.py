@@ -25,7 +25,6 @@ says what a core of its own would give (for one thread; with two, CPU time adds 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -35,7 +34,7 @@ import torch
 
 from stagetrack.recognition import SkeletonRecognizer, SkeletonTrial
 from stagetrack.recognition.online import OnlineRecognizer
-from stagetrack.run_folder import script_command, write_measurements
+from stagetrack.run_folder import load_average, script_command, write_measurements
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 CLASSES = {i: f"class {i}" for i in range(13)}
@@ -56,7 +55,7 @@ def main() -> None:
     parser.add_argument("--train-windows", type=int, default=128, help="training windows timed per setting")
     parser.add_argument("--out", type=Path, help="folder to write the run folders inference/ and training/ to")
     args = parser.parse_args()
-    command, load_before = script_command(__file__, sys.argv[1:]), os.getloadavg()[0]
+    command, load_before = script_command(__file__, sys.argv[1:]), load_average()
     print(f"`{command}`; load average before: {load_before:.2f}\n")
     trials, where = _trials(args.data)
     print(f"skeletons: {where}\n")
@@ -75,7 +74,7 @@ def main() -> None:
     for row in training:
         fps, batch, wall, cpu, minutes = row.values()
         print(f"| {fps:g} fps, batch {batch} | {wall:,.1f} | {cpu:,.1f} | {minutes:,.0f} min ({windows:,.0f} windows) |")
-    load_after = os.getloadavg()[0]
+    load_after = load_average()
     print(f"\nload average after: {load_after:.2f}")
     if args.out is not None:
         meta = {"skeletons": where, "frames": args.frames, "train_windows": args.train_windows,

@@ -61,11 +61,15 @@ def write_measurements(out: Path, rows: list[dict] | pd.DataFrame, command: str,
     """
     out.mkdir(parents=True, exist_ok=True)
     pd.DataFrame(rows).to_csv(out / "results.csv", index=False)
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     record = {"command": command, "notes": list(notes), "versions": package_versions(), "cpu_count": os.cpu_count(),
-              "load_average_1min": load, **meta}
+              "load_average_1min": load_average(), **meta}
     (out / "config.json").write_text(json.dumps(record, indent=2, default=str) + "\n")
     return out
+
+
+def load_average() -> float | None:
+    """The machine's load average over the last minute (None where the platform has none)."""
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else None
 
 
 def script_command(script: str, argv: list[str]) -> str:
@@ -101,7 +105,7 @@ def write_run(
     records the wall time up to the written folder, the workers, the machine's load at the start
     and the CPU seconds of each phase (:attr:`BenchResult.cpu_s`).
     """
-    load_at_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    load_at_start = load_average()
     out = config.out
     (out / "confusion").mkdir(parents=True, exist_ok=True)
     (out / "examples").mkdir(exist_ok=True)
@@ -137,16 +141,15 @@ def _plots(
 ) -> tuple[list[str], float]:
     """Draw every figure of the run, in parallel (matplotlib takes ~0.4 s a figure); their names and CPU seconds."""
     jobs: list[tuple[str, object, tuple]] = []
-    noise = config.kind == "noise"
+    noise, tasks = config.kind == "noise", _tasks(result)
     if noise:
         jobs.append(("f1_vs_noise.png", f1_vs_noise_figure, (summary, config.seeds)))
     if result.calibration:
-        pooled = ", ".join(task.title or name for name, task in _tasks(result).items())
+        pooled = ", ".join(task.title or name for name, task in tasks.items())
         title = f"Calibration over the test frames of {pooled}"
         jobs.append(("reliability.png", reliability_figure, (result.calibration, noise, title)))
     if lag_variants(summary):
         jobs.append(("f1_vs_lag.png", f1_vs_lag_figure, (summary, noise)))
-    tasks = _tasks(result)
     online = dict(zip(summary["method"], summary["online"]))
     by_panel: dict[tuple[str, str], dict] = {}
     for (task, condition, method), matrix in result.confusions.items():

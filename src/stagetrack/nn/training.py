@@ -161,7 +161,7 @@ def fit(
                 total += value.item() * n
                 frames += n
             training.history.append(total / frames)
-            reporter.per_epoch = reporter.per_epoch or training.steps
+            reporter.epoch_done(training.steps)
             if schedule is not None:
                 schedule.step()
             epoch = len(training.history)
@@ -205,9 +205,14 @@ class _StepReporter:
     def step(self, steps: int) -> None:
         if self.hook is None:
             return
-        epochs = self._planned_epochs(self.per_epoch or steps + 1)
         # Until the first epoch ends, and when epochs vary in length, the plan is an estimate.
-        self.hook(steps, max(epochs * (self.per_epoch or steps + 1), steps + 1), epochs)
+        per_epoch = self.per_epoch or steps + 1
+        epochs = self._planned_epochs(per_epoch)
+        self.hook(steps, max(epochs * per_epoch, steps + 1), epochs)
+
+    def epoch_done(self, steps: int) -> None:
+        if self.per_epoch is None:
+            self.per_epoch = steps
 
     def finish(self, steps: int, epochs_run: int) -> None:
         if self.hook is not None and steps:
