@@ -38,6 +38,7 @@ import zenoh
 from stagetrack.cli.live import free_port
 from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
 from stagetrack.durations import fit_durations
+from stagetrack.errors import DataError
 from stagetrack.live.config import ZenohSettings
 from stagetrack.live.replay import wait_for_subscriber
 from stagetrack.observations import SimulatedNoise
@@ -59,6 +60,8 @@ DRAIN_S = 30.0
 MAX_STATIONS = 3200
 MIN_STATIONS = 10
 STATS_TRIES = 6
+#: How early a frame may be sent: the load script wakes at most once per this many seconds.
+SEND_SLACK_S = 0.001
 
 
 def tracker_files(method: str, folder: Path) -> dict:
@@ -101,7 +104,7 @@ def receive_states(endpoint: str, n_stations: int, expected: int, ready, done, o
 
     settings = ZenohSettings(connect=[endpoint], scouting=False)
     with zenoh.open(settings.zenoh_config()) as session:
-        subscriber = session.declare_subscriber("stagetrack/*/state", zenoh.handlers.Callback(on_state, indirect=False))
+        subscriber = session.declare_subscriber("stagetrack/*/state", on_state)
         while not done.wait(0.05) and len(latencies) < expected:
             pass
         subscriber.undeclare()
@@ -191,7 +194,9 @@ class Run:
         for tick in range(ticks):
             for i, publisher in enumerate(publishers):
                 delay = begin + (tick + i / self.n) * period - time.monotonic()
-                if delay > 0:
+                # A frame due within SEND_SLACK_S goes now: one sleep per message would make this
+                # script, on the service's machine, wake 6,000 times a second.
+                if delay > SEND_SLACK_S:
                     time.sleep(delay)
                 # Each station walks the trials from its own offset, so that the stations differ.
                 trial, action = stream[(tick + 97 * i) % len(stream)]
@@ -241,21 +246,30 @@ def passes(result: dict) -> bool:
             and result["duration_s"] <= result["target_s"] / RATE_SHARE)
 
 
+def attempt(method: str, n: int, rate: float, duration: float, folder: Path) -> dict:
+    """One run's figures, or a record of why it failed; printed as a JSON line.
+
+    A service that never came up (DataError) is started once more before the run counts as failed.
+    """
+    for attempt_no in (1, 2):
+        try:
+            result = Run(method, n, rate, duration, folder).execute()
+            break
+        except (Overloaded, DataError) as error:
+            result = {"method": method, "stations": n, "rate_per_station": rate, "failed": str(error), "attempt": attempt_no}
+            if isinstance(error, Overloaded):
+                break
+    print(json.dumps(result), flush=True)
+    return result
+
+
 def find_max(method: str, rate: float, duration: float, start: int, folder: Path) -> tuple[int, list[dict]]:
     """The largest station count that passes: doubling (or halving) from ``start``, then one bisection."""
     results: list[dict] = []
 
     def probe(n: int) -> bool:
-        try:
-            result = Run(method, n, rate, duration, folder).execute()
-        except Overloaded as error:
-            result = {"method": method, "stations": n, "rate_per_station": rate, "failed": str(error)}
-            print(json.dumps(result), flush=True)
-            results.append(result)
-            return False
-        results.append(result)
-        print(json.dumps(result), flush=True)
-        return passes(result)
+        results.append(attempt(method, n, rate, duration, folder))
+        return passes(results[-1])
 
     n = start
     if probe(n):
@@ -292,18 +306,19 @@ def main() -> None:
                 max_stations[method], probes = find_max(method, args.rate, args.probe_duration, 100, Path(tmp))
                 runs += probes
             else:
-                result = Run(method, args.stations, args.rate, args.duration, Path(tmp)).execute()
-                runs.append(result)
-                print(json.dumps(result), flush=True)
+                runs.append(attempt(method, args.stations, args.rate, args.duration, Path(tmp)))
     rows = run_rows(runs)
     print_runs(rows)
+    failures = [] if args.find_max else [f"{r['method']}: {r['failed']}" for r in runs if "failed" in r]
+    for failure in failures:
+        print(f"- failed: {failure}")
     if args.find_max:
         rows = [{"tracker": method, "largest station count": best} for method, best in max_stations.items()]
         print(f"\n| tracker | largest station count at {args.rate:g} obs/s, p99 ≤ {P99_TARGET_MS:g} ms, none lost |")
         print("| --- | ---: |\n" + "\n".join(f"| {r['tracker']} | {r['largest station count']:,} |" for r in rows))
     if args.out is not None:
         notes = ["synthetic trials: every station publishes frames of synthetic HA4M gear-train trials, "
-                 "10 % simulated noise"]
+                 "10 % simulated noise"] + [f"failed: {failure}" for failure in failures]
         if args.find_max:
             notes.append(f"largest station count at {args.rate:g} obs/s per station with p99 <= {P99_TARGET_MS:g} ms, "
                          f"none lost and the sending's pace kept ({args.probe_duration:g} s probes)")

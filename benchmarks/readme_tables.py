@@ -240,14 +240,19 @@ def forecasts(root: Path, args: list[str]) -> str:
 
 
 def table(root: Path, args: list[str]) -> str:
-    """A benchmark script's command and its measurements as they are (``results.csv`` of ``--out``)."""
+    """A benchmark script's command and its measurements as they are (``results.csv`` of ``--out``).
+
+    Runs that the script recorded as failed (notes that start with ``failed:``) are listed under the table.
+    """
     (run,) = args
     frame = pd.read_csv(root / run / "results.csv")
     numeric = [pd.api.types.is_numeric_dtype(frame[c]) for c in frame.columns]
     lines = [list(frame.columns), ["---:" if n else "---" for n in numeric]]
     for _, row in frame.iterrows():
         lines.append([_measurement(v) if n else ("" if pd.isna(v) else str(v)) for v, n in zip(row, numeric)])
-    return f"```bash\n{read_meta(root / run)['command']}\n```\n\n{_markdown(lines)}"
+    meta = read_meta(root / run)
+    failed = "".join(f"\n- {note}" for note in meta.get("notes", []) if note.startswith("failed:"))
+    return f"```bash\n{meta['command']}\n```\n\n{_markdown(lines)}" + (f"\n{failed}" if failed else "")
 
 
 def _group_f1(run: Path, group: str) -> pd.Series:

@@ -16,6 +16,21 @@ def shared_data() -> Path:
 
 
 @pytest.fixture(scope="session")
+def tv_bench(shared_data, tmp_path_factory):
+    """A real Lack TV Bench trial with the released ST-GCN's top-1, and durations fitted on the other trials."""
+    from stagetrack.datasets import open_data
+    from stagetrack.durations import fit_durations
+
+    folder = open_data(shared_data)
+    trials = folder.trials(["lack_tv_bench"])
+    trial, train = trials[0], trials[1:]
+    fitted_path = tmp_path_factory.mktemp("fitted") / "lack_tv_bench.json"
+    fitted = fit_durations(trial.task, train)
+    fitted.save(fitted_path)
+    return trial, folder.recognizer("stgcn", [trial]).observations(trial), fitted, fitted_path
+
+
+@pytest.fixture(scope="session")
 def nn_toy():
     """A tiny task for the neural trackers (null, a, b; steps 0 a b a 0; 5 fps) and 48 scripted trials.
 

@@ -17,8 +17,6 @@ import pytest
 zenoh = pytest.importorskip("zenoh", reason="the live extra (eclipse-zenoh) is not installed")
 
 from stagetrack.cli.live import free_port  # noqa: E402
-from stagetrack.datasets import open_data  # noqa: E402
-from stagetrack.durations import fit_durations  # noqa: E402
 from stagetrack.live.config import ZenohSettings  # noqa: E402
 from stagetrack.live.schema import StateMessage, alive_key, parse_state  # noqa: E402
 
@@ -84,18 +82,6 @@ def steps_per_frame(changes: list[StateMessage], frames: range) -> np.ndarray:
     published = np.searchsorted([s.frame for s in ordered], list(frames), side="right") - 1
     assert published.min() >= 0, "no state was published at or before the first frame"
     return np.array([ordered[i].step for i in published])
-
-
-@pytest.fixture(scope="session")
-def tv_bench(shared_data, tmp_path_factory):
-    """A real Lack TV Bench trial with the released ST-GCN's top-1, and durations fitted on the other trials."""
-    folder = open_data(shared_data)
-    trials = folder.trials(["lack_tv_bench"])
-    trial, train = trials[0], trials[1:]
-    fitted_path = tmp_path_factory.mktemp("fitted") / "lack_tv_bench.json"
-    fitted = fit_durations(trial.task, train)
-    fitted.save(fitted_path)
-    return trial, folder.recognizer("stgcn", [trial]).observations(trial), fitted, fitted_path
 
 
 @contextmanager

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from livetools import REPO, StateLog, client, endpoint, service_process, tv_bench, wait_alive, wait_until  # noqa: F401
+from livetools import REPO, client, endpoint, service_process, wait_alive, wait_until
 from stagetrack.cli.live import free_port
 from stagetrack.live.replay import Recording, replay
 from stagetrack.live.service import wait_for_states

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from livetools import StateLog, client, endpoint, service_process, steps_per_frame, stop, tv_bench, wait_alive, wait_until  # noqa: F401
+from livetools import StateLog, client, endpoint, service_process, steps_per_frame, stop, wait_alive, wait_until
 from stagetrack.live.replay import Recording, replay
 from stagetrack.live.service import wait_for_states
 from stagetrack.trackers import make_tracker

@@ -100,9 +100,10 @@ class Service:
         ]
         self._declared.append(self._session.declare_queryable(stats_key(self.service_id), self._answer_stats))
         self._start_extras()
-        # A direct callback runs on Zenoh's receiving thread: no hop through a queue and a Python thread.
-        direct = zenoh.handlers.Callback(self._on_sample, indirect=False)
-        self._subscriber = self._session.declare_subscriber(obs_key(self.config.select), direct)
+        # Zenoh's default, indirect callback: one Python thread takes the samples from a queue. A
+        # direct callback on Zenoh's receiving threads skips the queue but enters Python from a
+        # foreign thread for every sample, which cost a quarter more CPU per observation.
+        self._subscriber = self._session.declare_subscriber(obs_key(self.config.select), self._on_sample)
         # Tokens last: a client that sees a station alive finds everything else declared and running.
         self._declared += [self._session.liveliness().declare_token(alive_key(name)) for name in self.stations]
 

@@ -329,11 +329,11 @@ class HSMM(Tracker):
 
     def _step_starts(self, alpha: np.ndarray, step: int) -> tuple[float, ...]:
         """Expected seconds until each later step begins, given the current step (and that it is reached)."""
-        states = self.chain_.step_of_state == step
+        states = self.chain_.states_of[step]
         weights = alpha[states]
-        reach = self.chain_.reach[states, step + 1 :]
-        timed = np.nan_to_num(self.chain_.frames_to_start[states, step + 1 :]) * reach
-        return tuple(float(x) for x in (weights @ timed) / (weights @ reach) * self.dt)
+        reach = weights @ self.chain_.reach[states, step + 1 :]
+        frames = weights @ self.chain_.reached_frames[states, step + 1 :]
+        return tuple((frames / reach * self.dt).tolist())
 
     # -- saving ------------------------------------------------------------------------------------
 

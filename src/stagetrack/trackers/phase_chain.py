@@ -84,6 +84,8 @@ class PhaseChain:
         self.phases = phases
         self.exit = exit_p
         self.first_state = np.r_[0, np.cumsum(sizes)[:-1]].astype(np.int64)
+        #: The contiguous states of every step, as slices (views, where a mask would copy).
+        self.states_of = [slice(int(a), int(b)) for a, b in zip(self.first_state, np.cumsum(sizes))]
         self.n_states = int(sizes.sum())
         self.step_of_state = np.repeat(np.arange(n_steps), sizes)
         skip = np.clip(np.asarray(skip, dtype=float), 0.0, 1.0)
@@ -169,21 +171,19 @@ class PhaseChain:
         self.frames_to_last_step = np.zeros(n)
         self.frames_to_last_step[open_states] = _solve(T, open_states, np.ones(open_states.sum()))
         # For every later step: the probability of reaching it (it may be skipped) and the expected
-        # frames until it begins, given that it is reached.
+        # frames until it begins on the paths that reach it, E[frames · 1{reached}] (divided by
+        # the reach where it is used: a weighted mean over states needs the two apart).
         self.reach = np.zeros((n, self.n_steps))
-        self.frames_to_start = np.full((n, self.n_steps), np.nan)
+        self.reached_frames = np.zeros((n, self.n_steps))
         for target in range(1, self.n_steps):
             before = step_of < target
             into = np.asarray(T[:, step_of == target].sum(axis=1)).ravel()[before]
             lu = splu(sparse.identity(before.sum(), format="csc") - T[before][:, before].tocsc())
             reach = lu.solve(into)
-            # E[frames · 1{reached}]: every transition on a reaching path adds a frame.
-            timed = lu.solve(reach)
             self.reach[before, target] = reach
-            with np.errstate(invalid="ignore", divide="ignore"):
-                self.frames_to_start[before, target] = np.where(reach > 0, timed / reach, np.nan)
+            # Every transition on a reaching path adds a frame.
+            self.reached_frames[before, target] = lu.solve(reach)
             self.reach[step_of == target, target] = 1.0
-            self.frames_to_start[step_of == target, target] = 0.0
 
     # -- filtering ---------------------------------------------------------------------------------
 
