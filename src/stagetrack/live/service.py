@@ -21,6 +21,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from threadpoolctl import threadpool_limits
+
 from stagetrack.errors import DataError
 from stagetrack.live.config import ServeConfig
 from stagetrack.live.loading import build_trackers
@@ -81,6 +83,10 @@ class Service:
                 extra.close()
             self._session.close()
             raise
+        # One BLAS thread for the whole process: a tracker's small matrix products only lose by
+        # being split across threads that compete with Zenoh's for the cores (with two, the p99
+        # latency of hmm at 200 stations × 30 fps was 17-21 ms, with one 7 ms).
+        self._blas_limits = threadpool_limits(limits=1, user_api="blas")
         for name in resumed:
             self._publish(self.stations[name], "resume")
         self._ticker = threading.Thread(target=self._tick, name="stagetrack-ticker", daemon=True)
@@ -124,6 +130,7 @@ class Service:
         for entity in self._declared:
             entity.undeclare()
         self._session.close()
+        self._blas_limits.restore_original_limits()
         log.info("stopped; counts %s", dict(self.counts))
 
     def __enter__(self) -> Service:
