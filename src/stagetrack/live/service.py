@@ -75,6 +75,11 @@ class Service:
         zenoh.init_log_from_env_or("error")
         self._session = zenoh.open(self.config.zenoh.zenoh_config())
         self.service_id = str(self._session.zid())
+        # One BLAS thread for the whole process, before the subscriber delivers the first
+        # observation: a tracker's small matrix products only lose by being split across threads
+        # that compete with Zenoh's for the cores (with two, the p99 latency of hmm at 200
+        # stations × 30 fps was 17-21 ms, with one 7 ms).
+        self._blas_limits = threadpool_limits(limits=1, user_api="blas")
         try:
             self._declare(zenoh)
         except BaseException:
@@ -82,11 +87,8 @@ class Service:
             for extra in self._extras:
                 extra.close()
             self._session.close()
+            self._blas_limits.restore_original_limits()
             raise
-        # One BLAS thread for the whole process: a tracker's small matrix products only lose by
-        # being split across threads that compete with Zenoh's for the cores (with two, the p99
-        # latency of hmm at 200 stations × 30 fps was 17-21 ms, with one 7 ms).
-        self._blas_limits = threadpool_limits(limits=1, user_api="blas")
         for name in resumed:
             self._publish(self.stations[name], "resume")
         self._ticker = threading.Thread(target=self._tick, name="stagetrack-ticker", daemon=True)
