@@ -306,6 +306,16 @@ def test_loading_a_bad_file_gives_one_clear_line(tmp_path):
         HSMM.load(path, FITTED)
 
 
+def test_skip_rates_are_counted_then_shrunk_towards_zero():
+    # Step 1 is skipped in 5 of the 20 trials, step 2 in none: the task's pooled rate is 5 / 40.
+    counted = fitted_hsmm(skip_shrinkage=0).durations_["skip"]
+    shrunk = fitted_hsmm(skip_shrinkage=30).durations_["skip"]
+    pooled = 5 / 40
+    np.testing.assert_allclose(counted[1:3], [(5 + 5 * pooled) / 25, 5 * pooled / 25])
+    np.testing.assert_allclose(shrunk[:-1], np.array(counted[:-1]) * 25 / 55)
+    assert counted[-1] == shrunk[-1] == 0.0
+
+
 @pytest.mark.parametrize(
     ("method", "params", "message"),
     [
@@ -315,6 +325,7 @@ def test_loading_a_bad_file_gives_one_clear_line(tmp_path):
         ("hsmm", {"lag_s": -1}, "'lag_s' must be a number of seconds >= 0"),
         ("hsmm", {"temper": 0}, "'temper' must lie in \\(0, 1\\]"),
         ("hsmm", {"overtime": 1.5}, "'overtime' must lie in \\[0, 1\\)"),
+        ("hsmm", {"skip_shrinkage": -5}, "'skip_shrinkage' must be a number of trials >= 0"),
         ("hsmm[colour=red]", {}, "unexpected keyword argument 'colour'"),
         ("hsmm[lag_s]", {}, "expected parameters as name=value"),
     ],

@@ -51,6 +51,12 @@ OVERTIME = 0.1
 OVERTIME_SCALE = 1.0
 #: How many trials' worth of the task's pooled skip rate a step's own skip rate is shrunk towards.
 SKIP_PRIOR_TRIALS = 5.0
+#: Default of ``skip_shrinkage``: how many trials' worth of evidence that a step is *not* skipped
+#: is added to the counted rate. The chain only moves forward, so a skip taken on weak evidence
+#: puts the tracker ahead with no way back, while a skip missed is caught up on at the next change
+#: of action: rates shrunk this far scored better than the counted rates, and than no skips, on
+#: the development folds (README, "How its settings were chosen").
+SKIP_SHRINKAGE = 60.0
 #: The fixed evidence of the ablation: the paper's HMM emission.
 FIXED_MATCH = 0.7
 #: Frames filtered per block in :meth:`HSMM.predict_estimates` (bounds its memory on long trials).
@@ -73,7 +79,9 @@ class HSMM(Tracker):
     - ``top1``: reduce probability vectors to their most probable action (hard evidence), for
       comparing hard with soft input in one run;
     - ``temper``: raise the evidence to this power (1: as learned; below 1: flatter);
-    - ``overtime``: the probability that a step overruns its fitted duration (the long right tail).
+    - ``overtime``: the probability that a step overruns its fitted duration (the long right tail);
+    - ``skip_shrinkage``: how many trials' worth of "not skipped" a step's counted skip rate is
+      shrunk towards zero by (0: the rates as counted, shrunk towards the task's pooled rate only).
 
     Fitted attributes: ``chain_`` (:class:`~stagetrack.trackers.phase_chain.PhaseChain`),
     ``evidence_`` (:class:`~stagetrack.trackers.evidence.Evidence`), ``durations_`` (what the chain
@@ -94,6 +102,7 @@ class HSMM(Tracker):
         top1: bool = False,
         temper: float = 1.0,
         overtime: float = OVERTIME,
+        skip_shrinkage: float = SKIP_SHRINKAGE,
     ) -> None:
         super().__init__(fitted)
         _check_choice("durations", durations, DURATIONS)
@@ -107,8 +116,11 @@ class HSMM(Tracker):
             raise DataError(f"hsmm: parameter 'temper' must lie in (0, 1], got {temper!r}")
         if not _is_number(overtime) or not 0.0 <= overtime < 1.0:
             raise DataError(f"hsmm: parameter 'overtime' must lie in [0, 1), got {overtime!r}")
+        if not _is_number(skip_shrinkage) or not 0.0 <= skip_shrinkage < math.inf:
+            raise DataError(f"hsmm: parameter 'skip_shrinkage' must be a number of trials >= 0, got {skip_shrinkage!r}")
         self.durations, self.evidence, self.skips, self.top1 = durations, evidence, bool(skips), bool(top1)
         self.lag_s, self.temper, self.overtime = float(lag_s), float(temper), float(overtime)
+        self.skip_shrinkage = float(skip_shrinkage)
         self.lag_frames = int(round(self.lag_s * self.task.fps))
         # A lagged tracker looks ahead of the frame it reports: tables treat it like the offline references.
         self.online = self.lag_frames == 0
@@ -117,7 +129,8 @@ class HSMM(Tracker):
     def get_params(self) -> dict[str, Any]:
         """The constructor parameters."""
         return {"durations": self.durations, "evidence": self.evidence, "skips": self.skips,
-                "lag_s": self.lag_s, "top1": self.top1, "temper": self.temper, "overtime": self.overtime}
+                "lag_s": self.lag_s, "top1": self.top1, "temper": self.temper, "overtime": self.overtime,
+                "skip_shrinkage": self.skip_shrinkage}
 
     @classmethod
     def input_key(cls, source: InputSource | None) -> Hashable | None:
@@ -153,7 +166,7 @@ class HSMM(Tracker):
         return self
 
     def _duration_model(self, trials: list[Trial]) -> dict[str, list[float]]:
-        """Step durations (frames, spread shrunk towards the task's pooled one) and skip rates."""
+        """Step durations (frames, spread shrunk towards the task's pooled one) and skip rates (shrunk towards zero)."""
         fps = self.task.fps
         seen = np.stack([step_durations(t) for t in trials]) > 0
         mean = np.asarray(self.fitted.mean_s) * fps
@@ -165,7 +178,7 @@ class HSMM(Tracker):
         skipped = (~seen).sum(axis=0)
         # Step 0 "skipped": the trial starts with an action; the last step is never skipped.
         rate = skipped[core].sum() / (len(trials) * max(self.task.n_steps - 2, 1))
-        skip = (skipped + SKIP_PRIOR_TRIALS * rate) / (len(trials) + SKIP_PRIOR_TRIALS)
+        skip = (skipped + SKIP_PRIOR_TRIALS * rate) / (len(trials) + SKIP_PRIOR_TRIALS + self.skip_shrinkage)
         skip[-1] = 0.0
         if not self.skips:
             skip[:] = 0.0
