@@ -22,6 +22,8 @@ A generated region of the README is the text between ``<!-- generated: SPEC -->`
         (100 - ours) / (100 - best), and the offline hmm-viterbi
     ablations GROUP BASE RUN [RUN ...]
         F1 of BASE in GROUP per condition of the runs, and the change of each variant BASE[...] of it
+    inputs GROUP RUN [RUN ...]
+        F1 in GROUP of every method (no variants) with a column per condition of the runs (top-1 beside soft)
     forecasts GROUP RUN [RUN ...] [--methods a,b]
         per condition, the time-left errors and the calibration of every method that reports them,
         averaged over the tasks of GROUP (forecasts.csv)
@@ -41,7 +43,7 @@ import re
 import shlex
 import shutil
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -198,21 +200,42 @@ def ablations(root: Path, args: list[str]) -> str:
     """F1 of a base method per condition of the runs, and the change that each variant of it makes."""
     group, base, *runs = args
     columns, rows = [], {}
-    for run in runs:
-        f1, label = _group_f1(root / run, group), _input_label(root / run)
-        for condition, by_method in f1.groupby(level="condition", sort=False):
-            by_method = by_method.droplevel("condition")
-            columns.append(label(condition))
-            for method in by_method.index:
-                if parse_method(method)[0] == base:
-                    change = by_method[method] - (0 if method == base else by_method[base])
-                    rows.setdefault(method, {})[columns[-1]] = change
+    for column, by_method in _inputs_f1(root, group, runs):
+        columns.append(column)
+        for method in by_method.index:
+            if parse_method(method)[0] == base:
+                change = by_method[method] - (0 if method == base else by_method[base])
+                rows.setdefault(method, {})[column] = change
     lines = [["Variant", *columns], ["---", *["---:"] * len(columns)]]
     for method, values in rows.items():
         shown = [values.get(c, np.nan) for c in columns]
         cells = [_number(v) if method == base else _change(v) for v in shown]
         lines.append([f"`{method}`", *cells])
     return _markdown(lines)
+
+
+def inputs(root: Path, args: list[str]) -> str:
+    """F1 of every method (variants left out) with a column per condition of the runs, e.g. top-1 beside soft."""
+    group, *runs = args
+    columns, rows = [], {}
+    for column, by_method in _inputs_f1(root, group, runs):
+        columns.append(column)
+        for method, value in by_method.items():
+            if parse_method(method)[1] == {}:
+                rows.setdefault(method, {})[column] = value
+    lines = [["Method", *columns], ["---", *["---:"] * len(columns)]]
+    for method, values in rows.items():
+        label = method if tracker_class(method).online else f"{method} (offline)"
+        lines.append([label, *(_number(values.get(c, np.nan)) for c in columns)])
+    return _markdown(lines)
+
+
+def _inputs_f1(root: Path, group: str, runs: list[str]) -> Iterator[tuple[str, pd.Series]]:
+    """Per run and condition, in order: the condition's label and the F1 of every method in the column group."""
+    for run in runs:
+        f1, label = _group_f1(root / run, group), _input_label(root / run)
+        for condition, by_method in f1.groupby(level="condition", sort=False):
+            yield label(condition), by_method.droplevel("condition")
 
 
 def forecasts(root: Path, args: list[str]) -> str:
@@ -307,7 +330,7 @@ def _measurement(value) -> str:
 
 RENDERERS: dict[str, Callable[[Path, list[str]], str]] = {
     "paper": paper, "timing": timing, "speed": speed, "inspect": inspect,
-    "versus": versus, "ablations": ablations, "forecasts": forecasts, "table": table,
+    "versus": versus, "ablations": ablations, "inputs": inputs, "forecasts": forecasts, "table": table,
 }
 
 

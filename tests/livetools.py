@@ -87,7 +87,8 @@ def steps_per_frame(changes: list[StateMessage], frames: range) -> np.ndarray:
 @contextmanager
 def service_process(*args: str, timeout_s: float = 20.0):
     """``stagetrack serve ARGS`` in a child process; stopped with SIGTERM (then killed) on leaving."""
-    env = os.environ | {"PYTHONUNBUFFERED": "1"}
+    # faulthandler: a service that does not stop dumps every thread's stack (see stop()).
+    env = os.environ | {"PYTHONUNBUFFERED": "1", "PYTHONFAULTHANDLER": "1"}
     process = subprocess.Popen([str(Path(sys.executable).parent / "stagetrack"), "serve", *args], cwd=REPO, env=env,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -97,12 +98,18 @@ def service_process(*args: str, timeout_s: float = 20.0):
 
 
 def stop(process: subprocess.Popen, timeout_s: float = 20.0) -> tuple[str, str]:
-    """SIGTERM, wait (kill after ``timeout_s``); the process's output."""
+    """SIGTERM, wait; after ``timeout_s`` abort it and show where it hung (its stderr). The process's output."""
     if process.poll() is None:
         process.send_signal(signal.SIGTERM)
     try:
         out, err = process.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired:
-        process.kill()
-        out, err = process.communicate()
+        # SIGABRT makes faulthandler print every thread's stack before the process dies.
+        process.send_signal(signal.SIGABRT)
+        try:
+            out, err = process.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            out, err = process.communicate()
+        sys.stderr.write(f"the service did not stop within {timeout_s} s after SIGTERM; its stderr:\n{err}\n")
     return out, err

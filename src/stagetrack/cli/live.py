@@ -83,8 +83,24 @@ def serve(
     with service:
         console.print(f"serving {len(service.stations)} stations as {service.service_id}"
                       + (f"; dashboard http://{settings.dashboard}/" if settings.dashboard else ""), highlight=False)
-        stop.wait(duration)
+        wait_for_stop(stop, duration)
     console.print(f"stopped: {json.dumps(service.stats()['counts'])}", highlight=False)
+
+
+#: How often the waiting main thread wakes up. A signal that one of Zenoh's own threads receives
+#: is only handled once the main thread runs Python again, and a wait without a timeout never
+#: returns to Python: the service then ignored SIGTERM.
+SIGNAL_CHECK_S = 0.2
+
+
+def wait_for_stop(stop: threading.Event, duration: float | None = None) -> None:
+    """Return once ``stop`` is set or ``duration`` seconds (None: no limit) have passed, handling signals meanwhile."""
+    end = None if duration is None else time.monotonic() + duration
+    while not stop.is_set():
+        left = SIGNAL_CHECK_S if end is None else min(SIGNAL_CHECK_S, end - time.monotonic())
+        if left <= 0:
+            return
+        stop.wait(left)
 
 
 @reports_data_errors
