@@ -153,6 +153,15 @@ def test_ablations_and_forecasts_render_every_variant_and_forecasting_method(hsm
     assert {line.split(" | ")[1] for line in forecasts.splitlines()[2:]} == {"hsmm", "hsmm[skips=false]"}
 
 
+def test_inputs_lists_every_method_but_the_variants_with_a_column_per_condition(hsmm_run):
+    text = readme_tables.inputs(hsmm_run.parent, ["Average", hsmm_run.name])
+    f1 = readme_tables.paper_table_frame(readme_tables.read_results(hsmm_run)).set_index(["condition", "method"])["Average F1"]
+    lines = text.splitlines()
+    assert lines[0] == "| Method | noise 0.0 | noise 0.3 |"
+    assert [line.split(" | ")[0] for line in lines[2:]] == ["| baseline", "| hmm-viterbi (offline)", "| hsmm"]
+    assert lines[-1] == f"| hsmm | {f1[('0.0', 'hsmm')]:.1f} | {f1[('0.3', 'hsmm')]:.1f} |"
+
+
 def test_table_prints_a_scripts_measurements_with_its_command(tmp_path):
     from stagetrack.run_folder import write_measurements
 
