@@ -86,7 +86,7 @@ def steps_per_frame(changes: list[StateMessage], frames: range) -> np.ndarray:
 
 @contextmanager
 def service_process(*args: str, timeout_s: float = 20.0):
-    """``stagetrack serve ARGS`` in a child process; stopped with SIGTERM (then killed) on leaving."""
+    """``stagetrack serve ARGS`` in a child process; stopped with SIGTERM on leaving (see stop())."""
     # faulthandler: a service that does not stop dumps every thread's stack (see stop()).
     env = os.environ | {"PYTHONUNBUFFERED": "1", "PYTHONFAULTHANDLER": "1"}
     process = subprocess.Popen([str(Path(sys.executable).parent / "stagetrack"), "serve", *args], cwd=REPO, env=env,
