@@ -4,7 +4,7 @@ Not one of the paper's methods. The paper's task LSTM (:mod:`stagetrack.trackers
 from 5 s windows, in which the first and the fourth leg of a Lack table look the same; this network
 is trained by backpropagation through whole trials, so its hidden state learns to hold where in the
 task the worker is. To keep whole trials short (a few hundred steps) it runs at a reduced input rate,
-``rate_hz``: every block of ``fps / rate_hz`` frames it is fed the mean of the block's one-hot
+``rate_hz``: every block of ``round(fps / rate_hz)`` frames it is fed the mean of the block's one-hot
 actions (or probability vectors), and its estimate is held until the next block ends (see
 :mod:`stagetrack.nn.sequences`); that is causal, at most a block behind.
 """
