@@ -51,7 +51,7 @@ import pandas as pd
 
 from stagetrack.config import OWN_METHODS, PAPER_METHODS
 from stagetrack.reports import paper_table, paper_table_frame
-from stagetrack.reports.tables import column_groups
+from stagetrack.reports.tables import column_groups, method_label
 from stagetrack.trackers import parse_method, tracker_class
 
 OFFLINE = "hmm-viterbi"
@@ -178,7 +178,7 @@ def versus(root: Path, args: list[str]) -> str:
     header = ["Input", "best online paper method"]
     for method in options.methods:
         header += [method, "error ratio"]
-    header += [f"{OFFLINE} (offline)"]
+    header += [method_label(OFFLINE, online=False)]
     lines = [header, ["---", "---", *["---:"] * (len(header) - 2)]]
     for run in options.runs:
         f1, label = _group_f1(root / run, options.group), _input_label(root / run)
@@ -225,8 +225,7 @@ def inputs(root: Path, args: list[str]) -> str:
                 rows.setdefault(method, {})[column] = value
     lines = [["Method", *columns], ["---", *["---:"] * len(columns)]]
     for method, values in rows.items():
-        label = method if tracker_class(method).online else f"{method} (offline)"
-        lines.append([label, *(_number(values.get(c, np.nan)) for c in columns)])
+        lines.append([method_label(method, tracker_class(method).online), *(_number(values.get(c, np.nan)) for c in columns)])
     return _markdown(lines)
 
 
