@@ -10,11 +10,11 @@ from scipy.stats import nbinom
 
 from stagetrack.durations import fit_durations
 from stagetrack.errors import DataError
-from stagetrack.observations import SimulatedNoise, add_noise
+from stagetrack.observations import RecognizerOutputs, SimulatedNoise, add_noise
 from stagetrack.task import Task
 from stagetrack.trackers import make_tracker
 from stagetrack.trackers.evidence import fit_evidence
-from stagetrack.trackers.hsmm import HSMM, OVERTIME_SCALE, StreamBank
+from stagetrack.trackers.hsmm import HSMM, OVERTIME_SCALE, RECOGNIZER_SHORT_STEP_BIAS, StreamBank
 from stagetrack.trackers.phase_chain import MAX_SKIPS
 from stagetrack.trial import make_trial
 
@@ -229,8 +229,9 @@ def test_one_hot_soft_input_equals_hard_input_and_negative_probabilities_are_rej
         tracker.update(np.array([1.5, -0.5, 0.0]))
 
 
-def test_the_stream_bank_runs_the_same_maths_as_single_trackers():
-    tracker = fitted_hsmm()
+@pytest.mark.parametrize("bias", [0.0, 2.0])
+def test_the_stream_bank_runs_the_same_maths_as_single_trackers(bias):
+    tracker = fitted_hsmm(short_step_bias=bias)
     n_frames = min(t.n_frames for t in TRIALS[:5])
     streams = [NOISY.observations(t)[:n_frames] for t in TRIALS[:5]]
     bank = StreamBank(tracker, len(streams))
@@ -277,13 +278,14 @@ def test_evidence_learns_from_the_trials_the_source_covers_or_else_from_the_labe
 
 
 def test_fitted_parameters_round_trip_through_save_and_load(tmp_path):
-    tracker = fitted_hsmm(skips=False, temper=0.5)
+    tracker = fitted_hsmm(recognizer(), skips=False, temper=0.5)
     path = tracker.save(tmp_path / "model.json")
     loaded = HSMM.load(path, FITTED)
     assert loaded.get_params() == tracker.get_params() and loaded.trained_on_ == tracker.trained_on_
+    assert loaded.short_step_bias_ == tracker.short_step_bias_ == RECOGNIZER_SHORT_STEP_BIAS
     np.testing.assert_allclose(loaded.evidence_.emission, tracker.evidence_.emission)
     assert loaded.evidence_.persistence == tracker.evidence_.persistence
-    observations = NOISY.observations(TRIALS[4])
+    observations = recognizer().observations(TRIALS[4])
     for field in ("steps", "confidence", "step_remaining_s", "task_remaining_s"):
         np.testing.assert_array_equal(getattr(loaded.predict_estimates(observations), field),
                                       getattr(tracker.predict_estimates(observations), field))
@@ -306,6 +308,32 @@ def test_loading_a_bad_file_gives_one_clear_line(tmp_path):
         HSMM.load(path, FITTED)
 
 
+def recognizer() -> RecognizerOutputs:
+    """A recognizer's outputs of every tiny trial: errors in runs (the Runs source), as released files give them."""
+    return RecognizerOutputs("runs", {t.name: Runs().observations(t) for t in TRIALS})
+
+
+def test_the_short_step_bias_is_automatic_for_recognizers_only():
+    assert fitted_hsmm(recognizer()).short_step_bias_ == RECOGNIZER_SHORT_STEP_BIAS
+    assert fitted_hsmm(NOISY).short_step_bias_ == fitted_hsmm(None).short_step_bias_ == 0.0
+    assert fitted_hsmm(NOISY, short_step_bias=0.3).short_step_bias_ == 0.3
+
+
+def test_the_reported_step_weighs_the_posterior_by_mean_duration_to_minus_the_bias():
+    observations = recognizer().observations(TRIALS[7])
+    plain, biased = fitted_hsmm(recognizer(), short_step_bias=0), fitted_hsmm(recognizer(), short_step_bias=2.0)
+    weights = np.asarray(biased.durations_["mean_frames"]) ** -2.0
+    expected, reported = [], []
+    for observation in observations:
+        reported.append(biased.update(observation))
+        probabilities = biased.chain_.step_probabilities(biased.posterior_)
+        expected.append(int((probabilities * weights).argmax()))
+        assert biased.confidence_ == pytest.approx(probabilities[reported[-1]])
+    assert reported == expected
+    assert reported != plain.predict(observations).tolist()
+    np.testing.assert_array_equal(biased.predict_estimates(observations).steps, reported)
+
+
 def test_skip_rates_are_counted_then_shrunk_towards_zero():
     # Step 1 is skipped in 5 of the 20 trials, step 2 in none: the task's pooled rate is 5 / 40.
     counted = fitted_hsmm(skip_shrinkage=0).durations_["skip"]
@@ -326,6 +354,8 @@ def test_skip_rates_are_counted_then_shrunk_towards_zero():
         ("hsmm", {"temper": 0}, "'temper' must lie in \\(0, 1\\]"),
         ("hsmm", {"overtime": 1.5}, "'overtime' must lie in \\[0, 1\\)"),
         ("hsmm", {"skip_shrinkage": -5}, "'skip_shrinkage' must be a number of trials >= 0"),
+        ("hsmm", {"short_step_bias": "big"}, "'short_step_bias' must be 'auto' or a number >= 0, got 'big'"),
+        ("hsmm", {"short_step_bias": -1}, "'short_step_bias' must be 'auto' or a number >= 0"),
         ("hsmm[colour=red]", {}, "unexpected keyword argument 'colour'"),
         ("hsmm[lag_s]", {}, "expected parameters as name=value"),
     ],

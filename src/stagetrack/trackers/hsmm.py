@@ -29,7 +29,7 @@ import numpy as np
 
 from stagetrack.durations import FittedTask, step_durations
 from stagetrack.errors import DataError
-from stagetrack.observations import check_observations
+from stagetrack.observations import RecognizerOutputs, check_observations
 from stagetrack.trackers.base import Estimate, Estimates, Observation, Tracker
 from stagetrack.trackers.evidence import Evidence, fit_evidence, fixed_evidence, repeated, top_actions
 from stagetrack.trackers.phase_chain import MAX_PHASES, PhaseChain
@@ -57,6 +57,13 @@ SKIP_PRIOR_TRIALS = 5.0
 #: of action: rates shrunk this far scored better than the counted rates, and than no skips, on
 #: the development folds (README, "How its settings were chosen").
 SKIP_SHRINKAGE = 60.0
+#: ``short_step_bias`` of ``"auto"`` for a recognizer's outputs: the reported step is the most
+#: probable after weighting each step by its mean duration to this power (negated). A recognizer
+#: sees short steps poorly ("pick up leg": 13-34 % of its frames), so their posterior stays low and
+#: the macro F1, which counts a 3 s step as much as a 30 s one, loses them; chosen on the
+#: development folds, where it raised every recognizer input and lowered every noisy simulated
+#: one (README, "How its settings were chosen"). Simulated noise gets 0: the most probable step.
+RECOGNIZER_SHORT_STEP_BIAS = 0.5
 #: The fixed evidence of the ablation: the paper's HMM emission.
 FIXED_MATCH = 0.7
 #: Frames filtered per block in :meth:`HSMM.predict_estimates` (bounds its memory on long trials).
@@ -81,11 +88,15 @@ class HSMM(Tracker):
     - ``temper``: raise the evidence to this power (1: as learned; below 1: flatter);
     - ``overtime``: the probability that a step overruns its fitted duration (the long right tail);
     - ``skip_shrinkage``: how many trials' worth of "not skipped" a step's counted skip rate is
-      shrunk towards zero by (0: the rates as counted, shrunk towards the task's pooled rate only).
+      shrunk towards zero by (0: the rates as counted, shrunk towards the task's pooled rate only);
+    - ``short_step_bias``: the reported step maximises P(step) times the step's mean duration to
+      the power ``-short_step_bias`` (0: the most probable step); ``"auto"`` is
+      ``RECOGNIZER_SHORT_STEP_BIAS`` when fitted on a recognizer's outputs and 0 otherwise.
 
     Fitted attributes: ``chain_`` (:class:`~stagetrack.trackers.phase_chain.PhaseChain`),
     ``evidence_`` (:class:`~stagetrack.trackers.evidence.Evidence`), ``durations_`` (what the chain
-    was built from: step durations in frames and skip probabilities), ``trained_on_``.
+    was built from: step durations in frames and skip probabilities), ``short_step_bias_`` (the
+    bias in use), ``trained_on_``.
     """
 
     name = "hsmm"
@@ -103,6 +114,7 @@ class HSMM(Tracker):
         temper: float = 1.0,
         overtime: float = OVERTIME,
         skip_shrinkage: float = SKIP_SHRINKAGE,
+        short_step_bias: float | str = "auto",
     ) -> None:
         super().__init__(fitted)
         _check_choice("durations", durations, DURATIONS)
@@ -118,9 +130,12 @@ class HSMM(Tracker):
             raise DataError(f"hsmm: parameter 'overtime' must lie in [0, 1), got {overtime!r}")
         if not _is_number(skip_shrinkage) or not 0.0 <= skip_shrinkage < math.inf:
             raise DataError(f"hsmm: parameter 'skip_shrinkage' must be a number of trials >= 0, got {skip_shrinkage!r}")
+        if short_step_bias != "auto" and not (_is_number(short_step_bias) and 0.0 <= short_step_bias < math.inf):
+            raise DataError(f"hsmm: parameter 'short_step_bias' must be 'auto' or a number >= 0, got {short_step_bias!r}")
         self.durations, self.evidence, self.skips, self.top1 = durations, evidence, bool(skips), bool(top1)
         self.lag_s, self.temper, self.overtime = float(lag_s), float(temper), float(overtime)
         self.skip_shrinkage = float(skip_shrinkage)
+        self.short_step_bias = short_step_bias if short_step_bias == "auto" else float(short_step_bias)
         self.lag_frames = int(round(self.lag_s * self.task.fps))
         # A lagged tracker looks ahead of the frame it reports: tables treat it like the offline references.
         self.online = self.lag_frames == 0
@@ -130,7 +145,7 @@ class HSMM(Tracker):
         """The constructor parameters."""
         return {"durations": self.durations, "evidence": self.evidence, "skips": self.skips,
                 "lag_s": self.lag_s, "top1": self.top1, "temper": self.temper, "overtime": self.overtime,
-                "skip_shrinkage": self.skip_shrinkage}
+                "skip_shrinkage": self.skip_shrinkage, "short_step_bias": self.short_step_bias}
 
     @classmethod
     def input_key(cls, source: InputSource | None) -> Hashable | None:
@@ -155,6 +170,7 @@ class HSMM(Tracker):
         # A recognizer may have no outputs for some trials (a dataset it was not run on): the
         # evidence learns from those it covers, or, if none, from the action labels.
         observed = [t for t in own if source is not None and source.covers(t)]
+        recognized = bool(observed) and isinstance(source, RecognizerOutputs)
         if self.evidence == "fixed":
             evidence = fixed_evidence(self.task, FIXED_MATCH)
         else:
@@ -162,8 +178,14 @@ class HSMM(Tracker):
             observed = observed or own
             evidence = fit_evidence(self.task, observed, [self._source_observations(source, t) for t in observed])
         self.trained_on_ = [t.name for t in own]
+        self.short_step_bias_ = self._resolved_bias(recognized)
         self._install(self.durations_, evidence.with_temper(self.temper))
         return self
+
+    def _resolved_bias(self, recognized: bool) -> float:
+        if self.short_step_bias == "auto":
+            return RECOGNIZER_SHORT_STEP_BIAS if recognized else 0.0
+        return self.short_step_bias
 
     def _duration_model(self, trials: list[Trial]) -> dict[str, list[float]]:
         """Step durations (frames, spread shrunk towards the task's pooled one) and skip rates (shrunk towards zero)."""
@@ -191,7 +213,14 @@ class HSMM(Tracker):
             geometric=self.durations == "geometric",
         )
         self._set_evidence(evidence)
+        mean = np.asarray(durations["mean_frames"], dtype=float)
+        self._step_weights = None if self.short_step_bias_ == 0.0 else (mean / mean.min()) ** -self.short_step_bias_
         self.reset()
+
+    def _reported(self, probabilities: np.ndarray) -> np.ndarray:
+        """The step to report for each row (or the one vector) of step probabilities."""
+        weighted = probabilities if self._step_weights is None else probabilities * self._step_weights
+        return weighted.argmax(axis=-1)
 
     def _set_evidence(self, evidence: Evidence) -> None:
         self.evidence_ = evidence
@@ -248,7 +277,7 @@ class HSMM(Tracker):
             self._smooth_window(step_likelihood)
         else:
             probabilities = self.chain_.step_probabilities(posterior)
-            self.step_ = int(probabilities.argmax())
+            self.step_ = int(self._reported(probabilities))
             self.confidence_ = float(probabilities[self.step_])
         return self.step_
 
@@ -259,7 +288,7 @@ class HSMM(Tracker):
         self.window_likelihoods_ = np.vstack([self.window_likelihoods_, step_likelihood])[-keep:]
         message = self.chain_.lag_messages(self.window_likelihoods_, self.lag_frames, stop=1)
         probabilities = self.chain_.step_probabilities(_normalised(self.window_posteriors_[:1] * message))[0]
-        self.step_ = int(probabilities.argmax())
+        self.step_ = int(self._reported(probabilities))
         self.confidence_ = float(probabilities[self.step_])
 
     def estimate(self) -> Estimate:
@@ -317,8 +346,9 @@ class HSMM(Tracker):
                 messages = self.chain_.lag_messages(step_likelihoods, self.lag_frames, frames[0], frames[-1] + 1)
                 smoothed = _normalised(alphas * messages)
                 probabilities = self.chain_.step_probabilities(smoothed)
-                columns[0][frames] = probabilities.argmax(axis=1)
-                columns[1][frames] = probabilities.max(axis=1)
+                steps = self._reported(probabilities)
+                columns[0][frames] = steps
+                columns[1][frames] = probabilities[np.arange(len(steps)), steps]
             else:
                 for column, values in zip(columns, self._forecasts(alphas)):
                     column[frames] = values
@@ -334,7 +364,7 @@ class HSMM(Tracker):
         """Per row of filtered distributions: step, its probability, seconds left in it (NaN in the last step), in the task."""
         probabilities = self.chain_.step_probabilities(alphas)
         rows = np.arange(len(alphas))
-        steps = probabilities.argmax(axis=1)
+        steps = self._reported(probabilities)
         confidence = probabilities[rows, steps]
         to_end = self.chain_.step_probabilities(alphas * self._to_step_end)[rows, steps] / confidence
         step_left = np.where(steps == self.task.n_steps - 1, np.nan, to_end * self.dt)
@@ -362,6 +392,7 @@ class HSMM(Tracker):
             "n_actions": self.task.n_actions,
             "params": self.get_params(),
             "durations": self.durations_,
+            "short_step_bias": self.short_step_bias_,
             "evidence": self.evidence_.to_dict(),
             "trained_on": self.trained_on_,
         }
@@ -390,6 +421,8 @@ class HSMM(Tracker):
             tracker = cls(fitted, **document["params"])
             tracker.trained_on_ = list(document["trained_on"])
             tracker.durations_ = {k: [float(x) for x in document["durations"][k]] for k in ("mean_frames", "std_frames", "skip")}
+            # Files written before the bias existed reported the most probable step.
+            tracker.short_step_bias_ = float(document.get("short_step_bias", 0.0))
             tracker._install(tracker.durations_, Evidence.from_dict(document["evidence"]))
         except (KeyError, TypeError, ValueError) as error:
             raise DataError(f"{path}: saved hsmm is incomplete or malformed ({type(error).__name__}: {error})") from error
@@ -432,7 +465,7 @@ class StreamBank:
         self.previous_ = np.full(self.n_streams, -1)
 
     def update(self, observations: np.ndarray) -> np.ndarray:
-        """One frame of every stream; returns each stream's most probable step ``(n_streams,)``."""
+        """One frame of every stream; returns each stream's step ``(n_streams,)``, chosen as the tracker chooses."""
         observations = self._checked(np.asarray(observations))
         top = top_actions(observations)
         repeats = top == self.previous_
@@ -446,7 +479,7 @@ class StreamBank:
         if not (total > 0.0).all():
             raise DataError(f"hsmm stream bank: stream {int(np.flatnonzero(~(total[:, 0] > 0))[0])}'s observation has no probability")
         self.posterior_, self.previous_ = posterior, top
-        return self._chain.step_probabilities(posterior).argmax(axis=1)
+        return self.tracker._reported(self._chain.step_probabilities(posterior))
 
     def _checked(self, observations: np.ndarray) -> np.ndarray:
         n, k = self.n_streams, self.tracker.task.n_actions
