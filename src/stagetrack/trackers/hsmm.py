@@ -183,6 +183,7 @@ class HSMM(Tracker):
         return self
 
     def _resolved_bias(self, recognized: bool) -> float:
+        """The short-step bias to use: ``"auto"`` resolved by whether the evidence came from a recognizer."""
         if self.short_step_bias == "auto":
             return RECOGNIZER_SHORT_STEP_BIAS if recognized else 0.0
         return self.short_step_bias
