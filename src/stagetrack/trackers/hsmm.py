@@ -178,8 +178,7 @@ class HSMM(Tracker):
             observed = observed or own
             evidence = fit_evidence(self.task, observed, [self._source_observations(source, t) for t in observed])
         self.trained_on_ = [t.name for t in own]
-        self.short_step_bias_ = self._resolved_bias(recognized)
-        self._install(self.durations_, evidence.with_temper(self.temper))
+        self._install(self.durations_, evidence.with_temper(self.temper), self._resolved_bias(recognized))
         return self
 
     def _resolved_bias(self, recognized: bool) -> float:
@@ -207,15 +206,16 @@ class HSMM(Tracker):
             skip[:] = 0.0
         return {"mean_frames": mean.tolist(), "std_frames": (mean * np.sqrt(shrunk)).tolist(), "skip": skip.tolist()}
 
-    def _install(self, durations: dict[str, list[float]], evidence: Evidence) -> None:
+    def _install(self, durations: dict[str, list[float]], evidence: Evidence, short_step_bias: float) -> None:
         self.chain_ = PhaseChain(
             durations["mean_frames"], durations["std_frames"], durations["skip"],
             overtime=self.overtime, overtime_scale=OVERTIME_SCALE, max_phases=MAX_PHASES,
             geometric=self.durations == "geometric",
         )
         self._set_evidence(evidence)
+        self.short_step_bias_ = short_step_bias
         mean = np.asarray(durations["mean_frames"], dtype=float)
-        self._step_weights = None if self.short_step_bias_ == 0.0 else (mean / mean.min()) ** -self.short_step_bias_
+        self._step_weights = None if short_step_bias == 0.0 else (mean / mean.min()) ** -short_step_bias
         self.reset()
 
     def _reported(self, probabilities: np.ndarray) -> np.ndarray:
@@ -423,8 +423,8 @@ class HSMM(Tracker):
             tracker.trained_on_ = list(document["trained_on"])
             tracker.durations_ = {k: [float(x) for x in document["durations"][k]] for k in ("mean_frames", "std_frames", "skip")}
             # Files written before the bias existed reported the most probable step.
-            tracker.short_step_bias_ = float(document.get("short_step_bias", 0.0))
-            tracker._install(tracker.durations_, Evidence.from_dict(document["evidence"]))
+            bias = float(document.get("short_step_bias", 0.0))
+            tracker._install(tracker.durations_, Evidence.from_dict(document["evidence"]), bias)
         except (KeyError, TypeError, ValueError) as error:
             raise DataError(f"{path}: saved hsmm is incomplete or malformed ({type(error).__name__}: {error})") from error
         return tracker
