@@ -1,7 +1,7 @@
 """The development folds on which the hsmm's constants were chosen: they never score a test trial.
 
     python benchmarks/hsmm_development.py [--data ../shared/data] [--methods hsmm 'hsmm[overtime=0.2]' ...]
-                                          [--inputs noise0 noise0.3 stgcn hcn:soft ...] [--out DIR]
+                                          [--inputs noise0 noise0.3 stgcn hcn:soft ...] [--jobs N] [--out DIR]
 
 For each Lack task, the trials that are in no test set of random split seeds 0-2 (7 per task in
 ``../shared/data``) are held out in turn; each is scored after fitting on the task's other trials
@@ -10,6 +10,7 @@ tables (test trials of every split) are never looked at. An input is ``noise<lev
 noise, noise seed 0) or a recognizer name, ``:soft`` for its probabilities. Prints the mean F1 per
 input and method as a Markdown table, and the command line; ``--out DIR`` also writes the table as
 a run folder (``results.csv`` and ``config.json``, :func:`stagetrack.run_folder.write_measurements`).
+``--jobs N`` scores the (input, method) pairs in N processes; the scores do not depend on it.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+from joblib import Parallel, delayed
 
 from stagetrack.datasets import DataFolder, open_data
 from stagetrack.durations import fit_durations
@@ -55,30 +57,39 @@ def input_source(spec: str, folder: DataFolder, trials: list[Trial]) -> InputSou
     return folder.recognizer(name, trials, soft=soft == "soft")
 
 
+def method_scores(data: str, spec: str, method: str) -> list[float]:
+    """Macro F1 (percent) of one method on one input, per development fold (a job of its own)."""
+    folder = open_data(data)
+    trials = folder.trials(LACK)
+    source = input_source(spec, folder, trials)
+    scores = []
+    for held, train, validation in development_folds(trials):
+        tracker = make_tracker(method, fit_durations(held.task, train)).fit(train, validation=validation, source=source)
+        scores.append(macro_f1(held.steps, tracker.predict(source.observations(held))))
+    return scores
+
+
 def main(argv: list[str] | None = None) -> None:
     """Score every method on every input over the development folds and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", default="../shared/data")
     parser.add_argument("--methods", nargs="+", default=["hsmm", "hsmm[overtime=0.2]", "hsmm[skips=false]"])
     parser.add_argument("--inputs", nargs="+", default=DEFAULT_INPUTS)
+    parser.add_argument("--jobs", type=int, default=1, help="parallel processes, one job per input and method (default 1)")
     parser.add_argument("--out", type=Path, help="run folder to write results.csv and config.json to")
     args = parser.parse_args(argv)
-    folder = open_data(args.data)
-    trials = folder.trials(LACK)
-    folds = list(development_folds(trials))
+    if args.jobs < 1:
+        parser.error("--jobs must be >= 1")
+    folds = list(development_folds(open_data(args.data).trials(LACK)))
     print(f"{len(folds)} development folds\n")
     print("| input | " + " | ".join(args.methods) + " |\n| --- |" + " ---: |" * len(args.methods))
+    jobs = [(spec, method) for spec in args.inputs for method in args.methods]
+    results = Parallel(n_jobs=args.jobs, return_as="generator")(
+        delayed(method_scores)(args.data, spec, method) for spec, method in jobs
+    )
     rows = []
     for spec in args.inputs:
-        source = input_source(spec, folder, trials)
-        scores = {method: [] for method in args.methods}
-        for held, train, validation in folds:
-            fitted = fit_durations(held.task, train)
-            observations = source.observations(held)
-            for method in args.methods:
-                tracker = make_tracker(method, fitted).fit(train, validation=validation, source=source)
-                scores[method].append(macro_f1(held.steps, tracker.predict(observations)))
-        means = {method: float(np.mean(v)) for method, v in scores.items()}
+        means = {method: float(np.mean(next(results))) for method in args.methods}
         rows.append({"input": spec} | {f"{method} F1 (%)": mean for method, mean in means.items()})
         print(f"| {spec} | " + " | ".join(f"{mean:.1f}" for mean in means.values()) + " |", flush=True)
     command = script_command(__file__, sys.argv[1:])
