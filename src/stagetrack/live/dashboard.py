@@ -95,7 +95,14 @@ class DashboardServer:
         config = uvicorn.Config(create_app(service, self._stopping), host=host, port=int(port), log_level="warning",
                                 timeout_graceful_shutdown=2)
         self._server = uvicorn.Server(config)
-        self._thread = threading.Thread(target=self._server.run, name="stagetrack-dashboard", daemon=True)
+        self._thread = threading.Thread(target=self._serve, name="stagetrack-dashboard", daemon=True)
+
+    def _serve(self) -> None:
+        try:
+            self._server.run()
+        except SystemExit:
+            # uvicorn exits when it cannot bind; start() sees the thread end and says so in one line.
+            pass
 
     def start(self, timeout_s: float = 10.0) -> DashboardServer:
         """Start serving; a DataError if the server is not up within ``timeout_s`` (e.g. the port is taken)."""
