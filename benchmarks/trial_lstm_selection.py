@@ -85,6 +85,8 @@ def main() -> None:
                         help="fit on the first K training trials of every split, once per K")
     parser.add_argument("--out", type=Path, help="run folder to write results.csv and config.json to")
     args = parser.parse_args()
+    if args.train_trials and min(args.train_trials) < 1:
+        parser.error("--train-trials: every K must be >= 1")
     command = script_command(__file__, sys.argv[1:])
     print(f"command: {command}\n")
     header = "recognizer outputs (baseline-prob)" if args.recognizer else " | ".join(map(str, VALIDATION_NOISE)) + " | mean"
@@ -100,7 +102,7 @@ def main() -> None:
         rows.append(row)
         scores = [v for k, v in row.items() if k.endswith("F1 (%)")]
         cells = f"{scores[0]:.1f} ({scores[1]:.1f})" if args.recognizer else " | ".join(f"{v:.1f}" for v in scores)
-        trials_cell = f" ({row['training trials per task']:.0f} training trials)" if train_trials else ""
+        trials_cell = f" ({row['training trials per task']:.0f} training trials)" if train_trials is not None else ""
         print(f"| `{row['candidate']}`{trials_cell} | {cells} | {row['mean training time (s)']:.0f} |", flush=True)
     if args.out is not None:
         notes = ["macro F1 (%) of the split's validation trials, mean over split seeds, Lack tasks and trials; "
