@@ -277,6 +277,19 @@ def test_evidence_learns_from_the_trials_the_source_covers_or_else_from_the_labe
     np.testing.assert_allclose(labelled.evidence_.emission, fitted_hsmm(None).evidence_.emission)
 
 
+@pytest.mark.parametrize("soft", [False, True])
+def test_steps_with_the_same_action_share_their_evidence_unless_counted_per_step(soft):
+    # Steps 0 and 3 of TINY are both null: only the step's action can make their evidence differ,
+    # so counted apart their rows differ by sampling noise alone, which a long step would
+    # accumulate into evidence for one repetition over the other.
+    source = Runs(soft) if soft else NOISY
+    shared = fitted_hsmm(source).evidence_.emission
+    np.testing.assert_array_equal(shared[0], shared[3])
+    assert not np.allclose(shared[0], shared[1])
+    per_step = fitted_hsmm(source, emissions="per-step").evidence_.emission
+    assert not np.array_equal(per_step[0], per_step[3])
+
+
 def test_fitted_parameters_round_trip_through_save_and_load(tmp_path):
     tracker = fitted_hsmm(recognizer(), skips=False, temper=0.5)
     path = tracker.save(tmp_path / "model.json")
@@ -320,8 +333,10 @@ def test_the_short_step_bias_is_automatic_for_recognizers_only():
 
 
 def test_the_reported_step_weighs_the_posterior_by_mean_duration_to_minus_the_bias():
-    observations = recognizer().observations(TRIALS[7])
-    plain, biased = fitted_hsmm(recognizer(), short_step_bias=0), fitted_hsmm(recognizer(), short_step_bias=2.0)
+    plain, biased = fitted_hsmm(NOISY, short_step_bias=0), fitted_hsmm(NOISY, short_step_bias=2.0)
+    # A trial on which the bias changes the report (on most, both choose the same steps).
+    observations = next(o for o in map(NOISY.observations, TRIALS) if (biased.predict(o) != plain.predict(o)).any())
+    biased.reset()
     weights = np.asarray(biased.durations_["mean_frames"]) ** -2.0
     expected, reported = [], []
     for observation in observations:
@@ -330,7 +345,6 @@ def test_the_reported_step_weighs_the_posterior_by_mean_duration_to_minus_the_bi
         expected.append(int((probabilities * weights).argmax()))
         assert biased.confidence_ == pytest.approx(probabilities[reported[-1]])
     assert reported == expected
-    assert reported != plain.predict(observations).tolist()
     np.testing.assert_array_equal(biased.predict_estimates(observations).steps, reported)
 
 
@@ -349,6 +363,7 @@ def test_skip_rates_are_counted_then_shrunk_towards_zero():
     [
         ("hsmm", {"durations": "weibull"}, "'durations' must be one of 'fitted', 'geometric', got 'weibull'"),
         ("hsmm", {"evidence": "magic"}, "'evidence' must be one of"),
+        ("hsmm", {"emissions": "per-trial"}, "'emissions' must be one of 'per-action', 'per-step'"),
         ("hsmm", {"skips": "yes"}, "'skips' must be true or false"),
         ("hsmm", {"lag_s": -1}, "'lag_s' must be a number of seconds >= 0"),
         ("hsmm", {"temper": 0}, "'temper' must lie in \\(0, 1\\]"),
@@ -388,3 +403,15 @@ def test_the_readme_example_of_hsmm_runs(shared_data, tmp_path, monkeypatch):
     exec(compile(example, "README.md", "exec"), namespace)
     assert (tmp_path / "repo" / "hsmm.json").exists() and namespace["steps"].shape == (5000,)
     assert namespace["same"].get_params() == namespace["tracker"].get_params()
+
+
+def test_clean_input_from_two_training_trials_keeps_its_evidence():
+    # Two error-free trials of long steps and many actions (the real HA4M case): every repeat is
+    # explained by the step's action itself, and the emissions must stay sharp rather than give
+    # way to the persistence, which would leave no evidence at all.
+    task = Task(name="long", fps=10, actions={a: f"a{a}" for a in range(12)}, steps=[0, *range(1, 12), 0])
+    trials = [make_trial(task, f"long-{i}", np.repeat(task.step_actions, 100 + 10 * i), task.fps) for i in range(3)]
+    tracker = make_tracker("hsmm", fit_durations(task, trials[:2])).fit(trials[:2])
+    emission = tracker.evidence_.emission
+    assert (emission[np.arange(task.n_steps), task.step_actions] > 0.9).all()
+    assert (tracker.predict(trials[2].actions) == trials[2].steps).mean() > 0.95

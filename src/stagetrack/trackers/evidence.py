@@ -2,15 +2,22 @@
 
 **Hard input.** ``B[s, o] = P(observed action o | true step s)`` is counted on the training trials'
 observations under the run's own input source (the simulated noise at that level, a recognizer's
-outputs), Dirichlet-smoothed and shrunk towards the pooled counts of the steps with the same
-action, so that a rarely seen step borrows from its siblings.
+outputs), Dirichlet-smoothed. By default every step with the same action shares one row, counted
+over all of them (``per_step=False``): the input depends on the action a worker performs, not on
+which repetition of it this is, and rows counted apart differ by sampling noise that a long step
+accumulates into false evidence for a later repetition. ``per_step=True`` counts each step apart,
+shrunk towards its action's shared row by ``TIE_FRAMES`` frames.
 
 **Runs of errors.** A recognizer's mistakes last seconds, not frames. The model says so: with
 probability ``rho`` a frame repeats the previous frame's observation, otherwise the step emits
-afresh, ``P(o_t | s, o_t-1) = rho [o_t = o_t-1] + (1 - rho) B[s, o_t]``. ``rho`` and ``B`` are fitted
-together by EM on the training trials (there the steps are known; the hidden variable is whether a
-frame repeated or was emitted), so a run of one observation counts about once, and the simulated
-noise, whose errors are independent, gets ``rho`` near 0.
+afresh, ``P(o_t | s, o_t-1) = rho [o_t = o_t-1] + (1 - rho) B[s, o_t]``. Within a step the
+observations then still occur at the rates ``B`` says, so ``B`` is counted over every frame, and
+``rho`` is fitted by EM given ``B`` on the training trials (there the steps are known; the hidden
+variable is whether a frame repeated or was emitted): a run of one observation counts about once,
+and the simulated noise, whose errors are independent, gets ``rho`` near 0. Fitting ``B`` inside
+the same EM, from the frames judged fresh, was the first design: with few training trials a
+Dirichlet pseudo-count outweighs those few frames, the flattened ``B`` makes every repeat look
+likelier still, and the fit can run away to ``rho`` near 1 with no evidence left.
 
 **Soft input.** A recognizer's probability vector q is its posterior over the true action, so
 (the hybrid HMM/network rule) ``q(a) / pi(a)`` is proportional to the likelihood of the frame
@@ -38,9 +45,10 @@ from stagetrack.trial import Trial
 
 #: Pseudo-count added to every (step, action) cell and to the class prior.
 DIRICHLET = 1.0
-#: Weight, in frames, of the pooled counts of the steps with the same action in a step's emission.
+#: Weight, in frames, of the pooled counts of the steps with the same action in a step's own
+#: emission (``per_step=True``).
 TIE_FRAMES = 50.0
-#: EM iterations for the persistence model (each a few vector operations over the training frames).
+#: EM iterations for the persistence (each a few vector operations over the distinct training frames).
 EM_ITERATIONS = 60
 #: Where EM starts the repeat probability.
 START_PERSISTENCE = 0.5
@@ -102,12 +110,15 @@ def repeated(observations: np.ndarray) -> np.ndarray:
     return np.r_[False, top[1:] == top[:-1]]
 
 
-def fit_evidence(task: Task, trials: Sequence[Trial], observations: list[np.ndarray]) -> Evidence:
+def fit_evidence(
+    task: Task, trials: Sequence[Trial], observations: list[np.ndarray], per_step: bool = False
+) -> Evidence:
     """Emissions, class prior and persistence fitted on training trials and their observations.
 
     ``observations[i]`` are trial i's action indices or probability vectors (one kind for all).
-    Hard: emissions and persistence together by EM. Soft: emissions from the trials' action
-    labels (the recognizer's vector is its posterior over the true action), persistence by EM.
+    Hard: emissions counted over every frame. Soft: emissions from the trials' action labels (the
+    recognizer's vector is its posterior over the true action). Persistence by EM given them.
+    ``per_step``: a row per step (shrunk towards its action's) instead of one per action.
     """
     n_actions = task.n_actions
     frames = np.concatenate([_as_vectors(o, n_actions) for o in observations])
@@ -115,24 +126,22 @@ def fit_evidence(task: Task, trials: Sequence[Trial], observations: list[np.ndar
     soft = observations[0].ndim == 2
     prior = (frames.sum(axis=0) + DIRICHLET) / (len(frames) + n_actions * DIRICHLET)
     could_repeat = max(len(frames) - len(observations), 1)
-    labelled = _smoothed(task, _step_counts(task, steps, np.eye(n_actions)[np.concatenate([t.actions for t in trials])]))
+    counted = np.eye(n_actions)[np.concatenate([t.actions for t in trials])] if soft else frames
+    emission = _smoothed(task, _step_counts(task, steps, counted), per_step)
     # EM only needs each distinct (step, repeat, observation) once, with its count: a few hundred
     # rows for hard input or for outputs that are constant over runs, instead of every frame.
     rows = np.column_stack([steps, np.concatenate([repeated(o) for o in observations]), frames])
     # Rows are told apart by a random projection (np.unique on whole rows sorts them, ~50x slower).
     _, first, which = np.unique(rows @ _PROBE.random(rows.shape[1]), return_index=True, return_inverse=True)
     rows, counts = rows[first], np.bincount(which)
-    true_steps, repeats, frames = rows[:, 0].astype(np.int64), rows[:, 1] > 0, rows[:, 2:] * counts[:, None]
+    true_steps, repeats = rows[:, 0].astype(np.int64), rows[:, 1] > 0
     weights = rows[:, 2:] / prior
     weights /= weights.sum(axis=1, keepdims=True)
     persistence = START_PERSISTENCE
-    emission = labelled if soft else _smoothed(task, _step_counts(task, true_steps, frames))
     for _ in range(EM_ITERATIONS):
         fresh = np.einsum("fk,fk->f", weights, emission[true_steps])
         repeat = np.where(repeats, persistence / (persistence + (1.0 - persistence) * fresh), 0.0)
         persistence = float(repeat @ counts / could_repeat)
-        if not soft:
-            emission = _smoothed(task, _step_counts(task, true_steps, (1.0 - repeat)[:, None] * frames))
     return Evidence(emission, prior, persistence)
 
 
@@ -155,12 +164,15 @@ def _step_counts(task: Task, steps: np.ndarray, frames: np.ndarray) -> np.ndarra
     return np.eye(task.n_steps)[steps].T @ frames
 
 
-def _smoothed(task: Task, counts: np.ndarray) -> np.ndarray:
-    """Rows of P(observation | step): a step's counts plus TIE_FRAMES frames of its action's pooled counts."""
+def _smoothed(task: Task, counts: np.ndarray, per_step: bool) -> np.ndarray:
+    """Rows of P(observation | step): its action's pooled counts, or (``per_step``) the step's own
+    counts plus TIE_FRAMES frames of those."""
     actions = task.step_actions
     pooled = np.zeros_like(counts)
     for action in np.unique(actions):
         same = actions == action
         total = counts[same].sum(axis=0) + DIRICHLET
         pooled[same] = total / total.sum()
+    if not per_step:
+        return pooled
     return (counts + TIE_FRAMES * pooled) / (counts.sum(axis=1, keepdims=True) + TIE_FRAMES)

@@ -70,6 +70,7 @@ FIXED_MATCH = 0.7
 BLOCK_FRAMES = 4096
 DURATIONS = ("fitted", "geometric")
 EVIDENCE = ("learned", "fixed")
+EMISSIONS = ("per-action", "per-step")
 
 
 class HSMM(Tracker):
@@ -81,6 +82,8 @@ class HSMM(Tracker):
       ``"geometric"`` (one state per step, stay probability from the mean: no duration model);
     - ``evidence``: ``"learned"`` (counted under the run's input, with persistence) or
       ``"fixed"`` (the paper's 0.7 emission, no persistence);
+    - ``emissions``: ``"per-action"`` (steps with the same action share one learned row) or
+      ``"per-step"`` (a row per step, shrunk towards its action's);
     - ``skips``: whether a step may be left out (fitted skip rates) or the chain must visit every step;
     - ``lag_s``: report the step of the frame this many seconds back, smoothed with the frames since;
     - ``top1``: reduce probability vectors to their most probable action (hard evidence), for
@@ -108,6 +111,7 @@ class HSMM(Tracker):
         fitted: FittedTask,
         durations: str = "fitted",
         evidence: str = "learned",
+        emissions: str = "per-action",
         skips: bool = True,
         lag_s: float = 0.0,
         top1: bool = False,
@@ -119,6 +123,7 @@ class HSMM(Tracker):
         super().__init__(fitted)
         _check_choice("durations", durations, DURATIONS)
         _check_choice("evidence", evidence, EVIDENCE)
+        _check_choice("emissions", emissions, EMISSIONS)
         for flag, value in (("skips", skips), ("top1", top1)):
             if not isinstance(value, (bool, np.bool_)):
                 raise DataError(f"hsmm: parameter {flag!r} must be true or false, got {value!r}")
@@ -133,6 +138,7 @@ class HSMM(Tracker):
         if short_step_bias != "auto" and not (_is_number(short_step_bias) and 0.0 <= short_step_bias < math.inf):
             raise DataError(f"hsmm: parameter 'short_step_bias' must be 'auto' or a number >= 0, got {short_step_bias!r}")
         self.durations, self.evidence, self.skips, self.top1 = durations, evidence, bool(skips), bool(top1)
+        self.emissions = emissions
         self.lag_s, self.temper, self.overtime = float(lag_s), float(temper), float(overtime)
         self.skip_shrinkage = float(skip_shrinkage)
         self.short_step_bias = short_step_bias if short_step_bias == "auto" else float(short_step_bias)
@@ -143,7 +149,7 @@ class HSMM(Tracker):
 
     def get_params(self) -> dict[str, Any]:
         """The constructor parameters."""
-        return {"durations": self.durations, "evidence": self.evidence, "skips": self.skips,
+        return {"durations": self.durations, "evidence": self.evidence, "emissions": self.emissions, "skips": self.skips,
                 "lag_s": self.lag_s, "top1": self.top1, "temper": self.temper, "overtime": self.overtime,
                 "skip_shrinkage": self.skip_shrinkage, "short_step_bias": self.short_step_bias}
 
@@ -176,7 +182,8 @@ class HSMM(Tracker):
         else:
             source = source if observed else None
             observed = observed or own
-            evidence = fit_evidence(self.task, observed, [self._source_observations(source, t) for t in observed])
+            observations = [self._source_observations(source, t) for t in observed]
+            evidence = fit_evidence(self.task, observed, observations, per_step=self.emissions == "per-step")
         self.trained_on_ = [t.name for t in own]
         self._install(self.durations_, evidence.with_temper(self.temper), self._resolved_bias(recognized))
         return self
