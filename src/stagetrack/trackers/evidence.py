@@ -24,7 +24,7 @@ likelier still, and the fit can run away to ``rho`` near 1 with no evidence left
 under action a, with ``pi`` the class prior, measured as the mean output on the training trials:
 a class the recognizer favours everywhere, null above all, is then no evidence. With
 ``w = (q / pi) / sum(q / pi)``, ``l(s) = sum_a B[s, a] w(a)``, where ``B[s, a]`` is now the share of
-step s's frames whose *labelled* action is a on the training trials. Persistence is fitted by EM as
+the frames of the steps with s's action whose *labelled* action is a on the training trials. Persistence is fitted by EM as
 for hard input; a frame repeats when its most probable action is the previous frame's. Fed a
 one-hot vector, a tracker fitted on hard input computes exactly its hard likelihood.
 
