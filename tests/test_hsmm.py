@@ -335,7 +335,9 @@ def test_the_short_step_bias_is_automatic_for_recognizers_only():
 def test_the_reported_step_weighs_the_posterior_by_mean_duration_to_minus_the_bias():
     plain, biased = fitted_hsmm(NOISY, short_step_bias=0), fitted_hsmm(NOISY, short_step_bias=2.0)
     # A trial on which the bias changes the report (on most, both choose the same steps).
-    observations = next(o for o in map(NOISY.observations, TRIALS) if (biased.predict(o) != plain.predict(o)).any())
+    changed = [o for o in map(NOISY.observations, TRIALS) if (biased.predict(o) != plain.predict(o)).any()]
+    assert changed, "the bias changes the reported step on no trial"
+    observations = changed[0]
     biased.reset()
     weights = np.asarray(biased.durations_["mean_frames"]) ** -2.0
     expected, reported = [], []

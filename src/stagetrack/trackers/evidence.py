@@ -137,9 +137,10 @@ def fit_evidence(
     true_steps, repeats = rows[:, 0].astype(np.int64), rows[:, 1] > 0
     weights = rows[:, 2:] / prior
     weights /= weights.sum(axis=1, keepdims=True)
+    # The emissions are fixed, so is every row's likelihood of being emitted afresh.
+    fresh = np.einsum("fk,fk->f", weights, emission[true_steps])
     persistence = START_PERSISTENCE
     for _ in range(EM_ITERATIONS):
-        fresh = np.einsum("fk,fk->f", weights, emission[true_steps])
         repeat = np.where(repeats, persistence / (persistence + (1.0 - persistence) * fresh), 0.0)
         persistence = float(repeat @ counts / could_repeat)
     return Evidence(emission, prior, persistence)
