@@ -7,7 +7,8 @@ For each Lack task, the trials that are in no test set of random split seeds 0-2
 ``../shared/data``) are held out in turn; each is scored after fitting on the task's other trials
 but two (the two that follow it, which serve as validation trials). The scores of the benchmark
 tables (test trials of every split) are never looked at. An input is ``noise<level>`` (simulated
-noise, noise seed 0) or a recognizer name, ``:soft`` for its probabilities. Prints the mean F1 per
+noise, noise seed 0) or a recognizer name, ``:soft`` for its probabilities (``:soft-null`` for them with
+the classes outside the task counted as null instead of left out). Prints the mean F1 per
 input and method as a Markdown table, and the command line; ``--out DIR`` also writes the table as
 a run folder (``results.csv`` and ``config.json``, :func:`stagetrack.run_folder.write_measurements`).
 ``--jobs N`` scores the (input, method) pairs in N processes; the scores do not depend on it.
@@ -50,11 +51,11 @@ def development_folds(trials: list[Trial]) -> Iterator[tuple[Trial, list[Trial],
 
 
 def input_source(spec: str, folder: DataFolder, trials: list[Trial]) -> InputSource:
-    """``noise0.3`` or ``stgcn`` / ``stgcn:soft`` as an input source."""
+    """``noise0.3`` or ``stgcn`` / ``stgcn:soft`` / ``stgcn:soft-null`` as an input source."""
     if spec.startswith("noise"):
         return SimulatedNoise(float(spec.removeprefix("noise")), 0)
-    name, _, soft = spec.partition(":")
-    return folder.recognizer(name, trials, soft=soft == "soft")
+    name, _, kind = spec.partition(":")
+    return folder.recognizer(name, trials, soft=kind.startswith("soft"), outside="null" if kind == "soft-null" else "drop")
 
 
 def method_scores(data: str, spec: str, method: str) -> list[float]:

@@ -21,6 +21,7 @@ def run(*args):
         (["bench", "noise", "--split-seeds", "0"], "error: --split-seeds must be ≥ 1 (got 0)"),
         (["bench", "noise", "--seeds", "x"], "error: --seeds must be a valid integer"),
         (["bench", "noise", "--split", "bogus"], "error: --split must be 'random' or 'file' (got 'bogus')"),
+        (["bench", "har", "--soft", "--outside-classes", "keep"], "error: --outside-classes must be 'drop' or 'null' (got 'keep')"),
         (["bench", "noise", "--methods", "baseline,magic"], "error: --methods: unknown method(s) magic; expected"),
         (["bench", "har", "--data", "/no/such/folder"], "error: --data: folder /no/such/folder does not exist"),
         (["data", "inspect", "--data", "/no/such/folder"], "error: --data: folder /no/such/folder does not exist"),

@@ -45,21 +45,39 @@ def test_results_missing_trial_is_named(trials, tmp_path):
         read_results(path, trials[:1], builtin_classes())
 
 
-def test_probabilities_merge_null_classes(trials, ikea):
+def test_probabilities_leave_out_or_sum_into_null_the_classes_outside_the_task(trials, ikea):
     path = ikea / "predictions" / "stgcn.probs.npz"
-    probabilities = read_probabilities(path, trials, 33)
+    dropped, summed = (read_probabilities(path, trials, 33, outside) for outside in ("drop", "null"))
     raw_archive = np.load(path)
     for trial in trials:
-        probs = probabilities[trial.name]
-        assert probs.shape == (trial.n_frames, trial.task.n_actions) and probs.dtype == np.float64
-        np.testing.assert_allclose(probs.sum(axis=1), 1.0, atol=1e-12)
+        for probabilities in (dropped, summed):
+            probs = probabilities[trial.name]
+            assert probs.shape == (trial.n_frames, trial.task.n_actions) and probs.dtype == np.float64
+            np.testing.assert_allclose(probs.sum(axis=1), 1.0, atol=1e-12)
     trial = trials[0]
     raw = raw_archive[trial.name.replace("/", "__")].astype(np.float64)
-    raw /= raw.sum(axis=1, keepdims=True)
     task_columns = list(trial.task.action_ids[1:])
-    np.testing.assert_allclose(probabilities[trial.name][:, 1:], raw[:, task_columns])
-    null_classes = [c for c in range(33) if c not in task_columns]
-    np.testing.assert_allclose(probabilities[trial.name][:, 0], raw[:, null_classes].sum(axis=1))
+    outside = [c for c in range(33) if c not in task_columns and c != 0]
+    # Left out: the vector conditioned on the task's classes (null is class 0, "NA", alone).
+    kept = raw[:, [0, *task_columns]]
+    np.testing.assert_allclose(dropped[trial.name], kept / kept.sum(axis=1, keepdims=True))
+    # Summed into null: every class that maps to null adds up in column 0.
+    raw /= raw.sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(summed[trial.name][:, 1:], raw[:, task_columns])
+    np.testing.assert_allclose(summed[trial.name][:, 0], raw[:, [0, *outside]].sum(axis=1))
+
+
+def test_a_frame_with_all_its_probability_outside_the_task_is_no_evidence(trials, tmp_path):
+    trial = trials[0]
+    probs = np.full((trial.n_frames, 33), 1e-3)
+    outside = next(c for c in range(33) if c not in trial.task.action_ids)
+    probs[:5] = 0.0
+    probs[:5, outside] = 1.0
+    path = tmp_path / "outside.probs.npz"
+    np.savez(path, **{trial.name.replace("/", "__"): probs})
+    read = read_probabilities(path, [trial], 33)[trial.name]
+    np.testing.assert_allclose(read[:5], 1.0 / trial.task.n_actions)
+    assert read_probabilities(path, [trial], 33, "null")[trial.name][:5, 0].tolist() == [1.0] * 5
 
 
 def test_probabilities_missing_trial_and_wrong_shape(trials, tmp_path):
@@ -88,6 +106,11 @@ def test_folder_reads_hard_and_soft_outputs(shared_data, trials):
     assert hard.covers(trial) and soft.soft and soft.label == "hcn (soft)"
     assert hard.observations(trial).shape == (trial.n_frames,)
     assert soft.observations(trial).shape == (trial.n_frames, trial.task.n_actions)
+    summed = folder.recognizer("hcn", trials, soft=True, outside="null")
+    assert summed.label == "hcn (soft, outside classes as null)"
+    # Read another way, the outputs are another input: networks trained on one are not reused for the other.
+    assert len({hard.key, soft.key, summed.key}) == 3
+    assert not np.allclose(summed.observations(trial), soft.observations(trial))
 
 
 def test_unknown_recognizer_lists_available(shared_data, trials):

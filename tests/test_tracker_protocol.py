@@ -126,6 +126,8 @@ def test_predict_equals_updates_after_reset(tracker):
         (np.int64(7), r"observation 7 is not an action index"),
         (np.array([0.5, 0.5]), r"observation is a vector of shape \(2,\), expected an action index 0..3 or 4 prob"),
         (np.array([0.5, np.nan, 0.2, 0.3]), r"soft observation holds NaN"),
+        (np.array([]), r"observation is a vector of shape \(0,\)"),
+        (np.full((1, 4), 0.25), r"observation is a vector of shape \(1, 4\)"),
         ("a", r"observation is str, expected an action index"),
         (True, r"observation is bool"),
     ],

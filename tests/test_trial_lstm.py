@@ -40,7 +40,7 @@ def test_one_network_serves_every_noise_level_and_each_recognizer_gets_its_own(n
     assert TrialLSTM.input_key(SimulatedNoise(0.5, 2)) is None
     hard, soft = recognizer(trials[:2], False), recognizer(trials[:2], True)
     assert TrialLSTM.input_key(hard) == ("recognizer", "toy-har", False)
-    assert TrialLSTM.input_key(soft) == ("recognizer", "toy-har", True)
+    assert TrialLSTM.input_key(soft) == ("recognizer", "toy-har", True, "drop")
 
 
 def test_the_estimate_changes_only_at_the_end_of_a_block_and_starts_in_step_0(nn_toy):

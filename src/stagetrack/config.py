@@ -60,6 +60,9 @@ class BenchConfig(BaseModel):
     )
     predictions: str = "stgcn"
     soft: bool = Field(default=False, description="feed recognizer probability vectors instead of top-1")
+    outside_classes: Literal["drop", "null"] = Field(
+        default="drop", description="soft input: leave out the recognizer's classes outside the task, or count them as null"
+    )
     synthetic_trials: int = Field(default=15, ge=2, description="synthetic trials per task (as many as the real Lack tasks have)")
     synthetic_seed: int = 0
     ha4m_split: str = "split1"

@@ -164,11 +164,12 @@ def input_conditions(
         return tuple(SimulatedNoise(p, seed) for p in config.noise for seed in range(config.seeds))
     if folder is None:
         raise DataError("synthetic data: bench har needs --data with recognizer outputs (predictions/<name>.json)")
-    outputs = folder.recognizer(config.predictions, trials, soft=config.soft)
+    outputs = folder.recognizer(config.predictions, trials, soft=config.soft, outside=config.outside_classes)
     skipped = sorted({t.task.name for t in trials if not outputs.covers(t)})
     if skipped:
         notes.append(f"no recognizer outputs for {', '.join(skipped)}: trained on, but left out of the scores")
-    notes.append(f"recognizer: {outputs.name} ({'probabilities' if config.soft else 'top-1'})")
+    kind = f"probabilities, classes outside the task: {config.outside_classes}" if config.soft else "top-1"
+    notes.append(f"recognizer: {outputs.name} ({kind})")
     return (outputs,)
 
 

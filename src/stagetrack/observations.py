@@ -130,21 +130,28 @@ class SimulatedNoise:
 
 @dataclass(frozen=True, eq=False)
 class RecognizerOutputs:
-    """A recognizer's per-frame outputs, by trial name: top-1 action indices or probabilities."""
+    """A recognizer's per-frame outputs, by trial name: top-1 action indices or probabilities.
+
+    ``outside`` records, for probabilities, what was done with the classes outside the task
+    (:func:`stagetrack.datasets.recognizers.task_probabilities`).
+    """
 
     name: str
     outputs: Mapping[str, np.ndarray] = field(repr=False)
     soft: bool = False
+    outside: str = "drop"
 
     @property
     def label(self) -> str:
-        """The recognizer's name, marked when its probabilities are used."""
-        return f"{self.name} (soft)" if self.soft else self.name
+        """The recognizer's name, marked when its probabilities are used (and how, if not the default)."""
+        if not self.soft:
+            return self.name
+        return f"{self.name} (soft)" if self.outside == "drop" else f"{self.name} (soft, outside classes as null)"
 
     @property
     def key(self) -> Hashable:
         """The recognizer and the kind of its outputs."""
-        return ("recognizer", self.name, self.soft)
+        return ("recognizer", self.name, self.soft) + ((self.outside,) if self.soft else ())
 
     def covers(self, trial: Trial) -> bool:
         """True when the recognizer's files hold the trial."""

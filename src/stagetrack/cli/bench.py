@@ -100,6 +100,13 @@ def bench_har(
         Optional[bool],
         typer.Option("--soft/--top1", help="feed probability vectors (.probs.npz) or top-1", show_default="--top1"),
     ] = None,
+    outside_classes: Annotated[
+        Optional[str],
+        typer.Option(
+            "--outside-classes", help="with --soft: drop the recognizer's classes outside the task, or count them as null",
+            show_default=config_default("outside_classes"),
+        ),
+    ] = None,
     split: SplitOption = None,
     split_seeds: SplitSeedsOption = None,
     methods: MethodsOption = None,
@@ -112,7 +119,8 @@ def bench_har(
 ) -> None:
     """Every tracker on the test trials, fed a real recognizer's per-frame outputs."""
     _bench(
-        "har", config, data=data, predictions=predictions, soft=soft, split=split, split_seeds=split_seeds,
+        "har", config, data=data, predictions=predictions, soft=soft, outside_classes=outside_classes, split=split,
+        split_seeds=split_seeds,
         methods=csv_list(methods), tasks=csv_list(tasks), out=out,
         models_dir=models, n_jobs=jobs, scheduler=scheduler,
     )

@@ -89,12 +89,13 @@ class DataFolder:
         """Recognizers with outputs in the folder (with probabilities, if ``soft``)."""
         return sorted(name for name, files in self.recognizers.items() if files.files(soft))
 
-    def recognizer(self, name: str, trials: Sequence[Trial], soft: bool = False) -> RecognizerOutputs:
+    def recognizer(self, name: str, trials: Sequence[Trial], soft: bool = False, outside: str = "drop") -> RecognizerOutputs:
         """The outputs of recognizer ``name`` for those of ``trials`` its files hold.
 
         ``name`` is a recognizer in the folder's ``predictions/`` or a path to outputs written
         elsewhere, with or without the suffix (``runs/x/predictions/stgcn`` reads
-        ``stgcn.json`` or ``stgcn.probs.npz`` there).
+        ``stgcn.json`` or ``stgcn.probs.npz`` there). ``outside``: what the probabilities do with
+        the classes outside the task (:func:`~stagetrack.datasets.recognizers.task_probabilities`).
         """
         files = self._recognizer_files(name, soft)
         outputs = {}
@@ -106,8 +107,8 @@ class DataFolder:
                 by_dataset.setdefault(trial.task.dataset, []).append(trial)
             for dataset, group in by_dataset.items():
                 classes = self.classes(dataset)
-                outputs |= read_probabilities(path, group, len(classes)) if soft else read_results(path, group, classes)
-        return RecognizerOutputs(files.name, outputs, soft)
+                outputs |= read_probabilities(path, group, len(classes), outside) if soft else read_results(path, group, classes)
+        return RecognizerOutputs(files.name, outputs, soft, outside)
 
     def _recognizer_files(self, name: str, soft: bool) -> RecognizerFiles:
         suffix = SOFT_SUFFIX if soft else HARD_SUFFIX

@@ -25,6 +25,8 @@ from stagetrack.trial import Trial
 
 HARD_SUFFIX = ".json"
 SOFT_SUFFIX = ".probs.npz"
+#: What :func:`task_probabilities` may do with the classes outside a task: leave them out, or count them as null.
+OUTSIDE_CLASSES = ("drop", "null")
 
 
 def npz_key(trial_name: str) -> str:
@@ -45,11 +47,13 @@ def read_results(path: Path, trials: Sequence[Trial], classes: Mapping[int, str]
     return predictions
 
 
-def read_probabilities(path: Path, trials: Sequence[Trial], n_classes: int) -> dict[str, np.ndarray]:
+def read_probabilities(
+    path: Path, trials: Sequence[Trial], n_classes: int, outside: str = "drop"
+) -> dict[str, np.ndarray]:
     """Trial name -> (frames, n_actions) probabilities of its task's actions, from a ``.probs.npz``.
 
-    Column 0 holds the summed probability of every class that maps to null. Rows are renormalised
-    to sum to 1, which also removes the rounding of float16 storage.
+    ``outside`` says what becomes of the classes outside the task (:func:`task_probabilities`).
+    Rows are renormalised to sum to 1, which also removes the rounding of float16 storage.
     """
     archive = load_array(path, "class probabilities (.probs.npz)")
     probabilities = {}
@@ -61,7 +65,7 @@ def read_probabilities(path: Path, trials: Sequence[Trial], n_classes: int) -> d
         if probs.ndim != 2 or probs.shape[1] != n_classes:
             raise DataError(f"{path}: array {key!r} has shape {probs.shape}, expected (frames, {n_classes})")
         check_frames(trial, probs, str(path))
-        probabilities[trial.name] = task_probabilities(probs, trial.task, f"{path}: array {key!r}")
+        probabilities[trial.name] = task_probabilities(probs, trial.task, f"{path}: array {key!r}", outside)
     return probabilities
 
 
@@ -98,8 +102,20 @@ def write_outputs(
     return hard, soft
 
 
-def task_probabilities(probs: np.ndarray, task: Task, where: str) -> np.ndarray:
-    """Class probabilities ``(frames, n_classes)`` summed into the task's actions (others into null)."""
+def task_probabilities(probs: np.ndarray, task: Task, where: str, outside: str = "drop") -> np.ndarray:
+    """Class probabilities ``(frames, n_classes)`` as probabilities of the task's actions, rows summing to 1.
+
+    The classes outside the task (IKEA ASM's other furniture, its Lack actions that no step
+    names) are, with ``outside="drop"``, left out: the vector is conditioned on the task's actions,
+    so null is the recognizer's own null class (class 0). With ``outside="null"`` they are summed
+    into null, as the top-1 mapping (:meth:`~stagetrack.task.Task.action_index`) treats them.
+    Dropping them scored higher on the development folds for every tracker that reads
+    probabilities (README, "How its settings were chosen"): a recognizer spreads a little
+    probability over every class it is unsure between, and summed over the 28 classes outside a
+    Lack task that spread turned uncertainty into evidence for null.
+    """
+    if outside not in OUTSIDE_CLASSES:
+        raise DataError(f"{where}: classes outside the task must be one of {', '.join(OUTSIDE_CLASSES)}, got {outside!r}")
     n_classes = probs.shape[1]
     if max(task.action_ids) >= n_classes:
         raise DataError(
@@ -107,11 +123,15 @@ def task_probabilities(probs: np.ndarray, task: Task, where: str) -> np.ndarray:
         )
     # Row c of the merge matrix is the one-hot action index of class c, so null classes add up in column 0.
     merge = np.eye(task.n_actions)[task.action_index(np.arange(n_classes))]
-    merged = probs @ merge
-    totals = merged.sum(axis=1, keepdims=True)
-    if not np.isfinite(probs).all() or (probs < 0).any() or (totals <= 0).any():
+    if outside == "drop":
+        merge[np.isin(np.arange(n_classes), task.action_ids, invert=True)] = 0.0
+    if not np.isfinite(probs).all() or (probs < 0).any() or (probs.sum(axis=1) <= 0).any():
         raise DataError(f"{where}: expected finite, non-negative probabilities with a positive sum in every row")
-    return merged / totals
+    merged = probs @ merge
+    # A row whose whole mass lies outside the task (float16 storage rounds the rest to 0) says
+    # nothing about the task's actions: it becomes uniform.
+    merged[merged.sum(axis=1) <= 0] = 1.0
+    return merged / merged.sum(axis=1, keepdims=True)
 
 
 def _top1_runs(probs: np.ndarray, classes: Mapping[int, str]) -> list[dict]:
