@@ -73,6 +73,18 @@ def test_har_run_on_the_real_stgcn_outputs(shared_data, tmp_path):
     assert "left out of the scores" in (tmp_path / "report.md").read_text()
 
 
+@pytest.mark.realdata
+def test_a_soft_har_run_reads_the_probabilities_as_asked(shared_data, tmp_path):
+    scores = {}
+    for outside in ("drop", "null"):
+        out = tmp_path / outside
+        invoke("bench", "har", "--data", shared_data, "--predictions", "hcn", "--soft", "--outside-classes", outside,
+               "--methods", "baseline-prob", "--tasks", "lack_side_table", "--out", out, "--jobs", 1)
+        assert f"classes outside the task: {outside}" in (out / "report.md").read_text()
+        scores[outside] = pd.read_csv(out / "results.csv")["f1"].iloc[0]
+    assert scores["drop"] != scores["null"]
+
+
 def test_synthetic_default_runs_and_is_reproducible(tmp_path):
     options = dict(methods=["baseline", "hmm"], noise=[0.0, 0.3], seeds=1, synthetic_trials=6, n_jobs=1)
     first = run_benchmark(load_config(None, out=tmp_path / "a", **options), progress=False)
