@@ -34,6 +34,29 @@ def test_dataset_ids_outside_the_task_map_to_null():
     assert task.action_index(np.array([0, 7, 21, 31, 5, 17])).tolist() == [0, 1, 2, 3, 0, 0]
 
 
+def test_class_probabilities_are_conditioned_on_the_task_or_their_outside_classes_summed_into_null():
+    task = load_task("lack_side_table")  # actions: 0 NA, 7 flip table, 21 pick up leg, 31 spin leg
+    probs = np.zeros((3, 33))
+    probs[0, [0, 5, 21, 31]] = [0.1, 0.5, 0.3, 0.1]  # class 5 is outside the task
+    probs[1, 17] = 1.0  # all of it outside the task
+    probs[2, [7, 31]] = [0.25, 0.75]
+    np.testing.assert_allclose(task.action_probabilities(probs), [[0.2, 0, 0.6, 0.2], [0.25] * 4, [0, 0.25, 0, 0.75]])
+    np.testing.assert_allclose(task.action_probabilities(probs, "null"), [[0.6, 0, 0.3, 0.1], [1, 0, 0, 0], [0, 0.25, 0, 0.75]])
+
+
+@pytest.mark.parametrize(
+    ("probs", "outside", "message"),
+    [
+        (np.ones((2, 20)), "drop", r"where: expected \(frames, n_classes\) probabilities with a column for class id 31"),
+        (np.full((2, 33), np.nan), "drop", r"where: expected finite, non-negative probabilities"),
+        (np.ones((2, 33)), "keep", r"where: classes outside the task must be one of drop, null, got 'keep'"),
+    ],
+)
+def test_bad_class_probabilities_are_one_line_naming_where_they_came_from(probs, outside, message):
+    with pytest.raises(DataError, match=message):
+        load_task("lack_side_table").action_probabilities(probs, outside, where="where")
+
+
 def test_one_class_id_maps_to_an_int_that_a_tracker_takes():
     from stagetrack.durations import fit_durations
     from stagetrack.trackers import make_tracker

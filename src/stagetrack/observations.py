@@ -133,7 +133,7 @@ class RecognizerOutputs:
     """A recognizer's per-frame outputs, by trial name: top-1 action indices or probabilities.
 
     ``outside`` records, for probabilities, what was done with the classes outside the task
-    (:func:`stagetrack.datasets.recognizers.task_probabilities`).
+    (:meth:`stagetrack.task.Task.action_probabilities`).
     """
 
     name: str

@@ -19,6 +19,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from stagetrack.errors import DataError
 
 NULL = 0
+#: What :meth:`Task.action_probabilities` may do with a recognizer's classes outside the task: leave them out, or count them as null.
+OUTSIDE_CLASSES = ("drop", "null")
 
 
 class Task(BaseModel):
@@ -102,6 +104,40 @@ class Task(BaseModel):
         lookup = np.zeros(max(max(self.action_ids), int(np.max(ids, initial=0))) + 1, np.int64)
         lookup[list(self.action_ids)] = np.arange(self.n_actions)
         return lookup[ids]
+
+    def action_probabilities(
+        self, class_probs: np.ndarray, outside: str = "drop", where: str = "class probabilities"
+    ) -> np.ndarray:
+        """A recognizer's probabilities over its dataset's classes ``(frames, n_classes)`` as
+        probabilities of the task's actions ``(frames, n_actions)``, rows summing to 1.
+
+        ``outside="drop"`` leaves the classes outside the task out: the vector is conditioned on the
+        task's classes, so null is the recognizer's own null class, and a frame with all its mass
+        outside the task becomes uniform (it says nothing about the task's actions). ``"null"``
+        sums them into null, as :meth:`action_index` maps such an id. Left out, they scored higher
+        on the development folds for every tracker that reads probabilities (README, "How a
+        probability vector is read"): a recognizer spreads a little probability over every class
+        it is unsure between, and summed over the 28 classes outside a Lack task that spread
+        turned uncertainty into evidence for null. Bad input is a one-line :class:`DataError`
+        beginning with ``where``.
+        """
+        if outside not in OUTSIDE_CLASSES:
+            raise DataError(f"{where}: classes outside the task must be one of {', '.join(OUTSIDE_CLASSES)}, got {outside!r}")
+        probs = np.asarray(class_probs, dtype=np.float64)
+        if probs.ndim != 2 or probs.shape[1] <= max(self.action_ids):
+            raise DataError(
+                f"{where}: expected (frames, n_classes) probabilities with a column for class id "
+                f"{max(self.action_ids)} of task {self.name!r}, got shape {probs.shape}"
+            )
+        if not np.isfinite(probs).all() or (probs < 0).any() or (probs.sum(axis=1) <= 0).any():
+            raise DataError(f"{where}: expected finite, non-negative probabilities with a positive sum in every row")
+        # Row c of the merge matrix is the one-hot action index of class c: null classes add up in column 0.
+        merge = np.eye(self.n_actions)[self.action_index(np.arange(probs.shape[1]))]
+        if outside == "drop":
+            merge[np.isin(np.arange(probs.shape[1]), self.action_ids, invert=True)] = 0.0
+        merged = probs @ merge
+        merged[merged.sum(axis=1) <= 0] = 1.0
+        return merged / merged.sum(axis=1, keepdims=True)
 
     def step_name(self, step: int) -> str:
         """Readable name of a step: its index and action."""

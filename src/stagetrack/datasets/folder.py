@@ -95,7 +95,7 @@ class DataFolder:
         ``name`` is a recognizer in the folder's ``predictions/`` or a path to outputs written
         elsewhere, with or without the suffix (``runs/x/predictions/stgcn`` reads
         ``stgcn.json`` or ``stgcn.probs.npz`` there). ``outside``: what the probabilities do with
-        the classes outside the task (:func:`~stagetrack.datasets.recognizers.task_probabilities`).
+        the classes outside the task (:meth:`~stagetrack.task.Task.action_probabilities`).
         """
         files = self._recognizer_files(name, soft)
         outputs = {}

@@ -20,13 +20,10 @@ from stagetrack.datasets._io import load_array
 from stagetrack.datasets.ikea_asm import load_json_section, segment_class_ids
 from stagetrack.errors import DataError
 from stagetrack.observations import check_frames
-from stagetrack.task import Task
 from stagetrack.trial import Trial
 
 HARD_SUFFIX = ".json"
 SOFT_SUFFIX = ".probs.npz"
-#: What :func:`task_probabilities` may do with the classes outside a task: leave them out, or count them as null.
-OUTSIDE_CLASSES = ("drop", "null")
 
 
 def npz_key(trial_name: str) -> str:
@@ -52,7 +49,7 @@ def read_probabilities(
 ) -> dict[str, np.ndarray]:
     """Trial name -> (frames, n_actions) probabilities of its task's actions, from a ``.probs.npz``.
 
-    ``outside`` says what becomes of the classes outside the task (:func:`task_probabilities`).
+    ``outside`` says what becomes of the classes outside the task (:meth:`~stagetrack.task.Task.action_probabilities`).
     Rows are renormalised to sum to 1, which also removes the rounding of float16 storage.
     """
     archive = load_array(path, "class probabilities (.probs.npz)")
@@ -65,7 +62,7 @@ def read_probabilities(
         if probs.ndim != 2 or probs.shape[1] != n_classes:
             raise DataError(f"{path}: array {key!r} has shape {probs.shape}, expected (frames, {n_classes})")
         check_frames(trial, probs, str(path))
-        probabilities[trial.name] = task_probabilities(probs, trial.task, f"{path}: array {key!r}", outside)
+        probabilities[trial.name] = trial.task.action_probabilities(probs, outside, f"{path}: array {key!r}")
     return probabilities
 
 
@@ -100,38 +97,6 @@ def write_outputs(
     document = {"version": "VERSION 1.3", "results": results, "external_data": {"details": details}}
     hard.write_text(json.dumps(document) + "\n")
     return hard, soft
-
-
-def task_probabilities(probs: np.ndarray, task: Task, where: str, outside: str = "drop") -> np.ndarray:
-    """Class probabilities ``(frames, n_classes)`` as probabilities of the task's actions, rows summing to 1.
-
-    The classes outside the task (IKEA ASM's other furniture, its Lack actions that no step
-    names) are, with ``outside="drop"``, left out: the vector is conditioned on the task's actions,
-    so null is the recognizer's own null class (class 0). With ``outside="null"`` they are summed
-    into null, as the top-1 mapping (:meth:`~stagetrack.task.Task.action_index`) treats them.
-    Dropping them scored higher on the development folds for every tracker that reads
-    probabilities (README, "How its settings were chosen"): a recognizer spreads a little
-    probability over every class it is unsure between, and summed over the 28 classes outside a
-    Lack task that spread turned uncertainty into evidence for null.
-    """
-    if outside not in OUTSIDE_CLASSES:
-        raise DataError(f"{where}: classes outside the task must be one of {', '.join(OUTSIDE_CLASSES)}, got {outside!r}")
-    n_classes = probs.shape[1]
-    if max(task.action_ids) >= n_classes:
-        raise DataError(
-            f"{where}: task {task.name!r} uses class id {max(task.action_ids)}, beyond the {n_classes} columns"
-        )
-    # Row c of the merge matrix is the one-hot action index of class c, so null classes add up in column 0.
-    merge = np.eye(task.n_actions)[task.action_index(np.arange(n_classes))]
-    if outside == "drop":
-        merge[np.isin(np.arange(n_classes), task.action_ids, invert=True)] = 0.0
-    if not np.isfinite(probs).all() or (probs < 0).any() or (probs.sum(axis=1) <= 0).any():
-        raise DataError(f"{where}: expected finite, non-negative probabilities with a positive sum in every row")
-    merged = probs @ merge
-    # A row whose whole mass lies outside the task (float16 storage rounds the rest to 0) says
-    # nothing about the task's actions: it becomes uniform.
-    merged[merged.sum(axis=1) <= 0] = 1.0
-    return merged / merged.sum(axis=1, keepdims=True)
 
 
 def _top1_runs(probs: np.ndarray, classes: Mapping[int, str]) -> list[dict]:
