@@ -107,6 +107,12 @@ def brute_force_posteriors(tracker: HSMM, observations: np.ndarray, lag: int = 0
         weights = observations / evidence.prior
         fresh = (weights / weights.sum(axis=1, keepdims=True)) @ evidence.emission.T
     likelihood = evidence.persistence * repeats[:, None] + (1 - evidence.persistence) * fresh
+    if observations.ndim == 2:
+        # Pooled with the evidence of the most probable action, counted as for hard input.
+        counted, w = evidence.top, evidence.top_weight
+        assert 0 < w < 1 and counted.top is None
+        top_likelihood = counted.persistence * repeats[:, None] + (1 - counted.persistence) * counted.emission[:, top].T
+        likelihood = likelihood ** (1 - w) * top_likelihood**w
     n_steps, n = tracker.task.n_steps, len(observations)
     posteriors = np.zeros((n, n_steps))
     for t in range(n):
@@ -290,15 +296,17 @@ def test_steps_with_the_same_action_share_their_evidence_unless_counted_per_step
     assert not np.array_equal(per_step[0], per_step[3])
 
 
-def test_fitted_parameters_round_trip_through_save_and_load(tmp_path):
-    tracker = fitted_hsmm(recognizer(), skips=False, temper=0.5)
+@pytest.mark.parametrize("soft", [False, True], ids=["top1", "probabilities"])
+def test_fitted_parameters_round_trip_through_save_and_load(soft, tmp_path):
+    tracker = fitted_hsmm(recognizer(soft), skips=False, temper=0.5)
     path = tracker.save(tmp_path / "model.json")
     loaded = HSMM.load(path, FITTED)
     assert loaded.get_params() == tracker.get_params() and loaded.trained_on_ == tracker.trained_on_
     assert loaded.short_step_bias_ == tracker.short_step_bias_ == RECOGNIZER_SHORT_STEP_BIAS
     np.testing.assert_allclose(loaded.evidence_.emission, tracker.evidence_.emission)
     assert loaded.evidence_.persistence == tracker.evidence_.persistence
-    observations = recognizer().observations(TRIALS[4])
+    assert (loaded.evidence_.top is None) == (tracker.evidence_.top is None) == (not soft)
+    observations = recognizer(soft).observations(TRIALS[4])
     for field in ("steps", "confidence", "step_remaining_s", "task_remaining_s"):
         np.testing.assert_array_equal(getattr(loaded.predict_estimates(observations), field),
                                       getattr(tracker.predict_estimates(observations), field))
@@ -321,9 +329,9 @@ def test_loading_a_bad_file_gives_one_clear_line(tmp_path):
         HSMM.load(path, FITTED)
 
 
-def recognizer() -> RecognizerOutputs:
+def recognizer(soft: bool = False) -> RecognizerOutputs:
     """A recognizer's outputs of every tiny trial: errors in runs (the Runs source), as released files give them."""
-    return RecognizerOutputs("runs", {t.name: Runs().observations(t) for t in TRIALS})
+    return RecognizerOutputs("runs", {t.name: Runs(soft).observations(t) for t in TRIALS}, soft)
 
 
 def test_the_short_step_bias_is_automatic_for_recognizers_only():
@@ -369,6 +377,7 @@ def test_skip_rates_are_counted_then_shrunk_towards_zero():
         ("hsmm", {"skips": "yes"}, "'skips' must be true or false"),
         ("hsmm", {"lag_s": -1}, "'lag_s' must be a number of seconds >= 0"),
         ("hsmm", {"temper": 0}, "'temper' must lie in \\(0, 1\\]"),
+        ("hsmm", {"top_weight": 2}, "'top_weight' must lie in \\[0, 1\\], got 2"),
         ("hsmm", {"overtime": 1.5}, "'overtime' must lie in \\[0, 1\\)"),
         ("hsmm", {"skip_shrinkage": -5}, "'skip_shrinkage' must be a number of trials >= 0"),
         ("hsmm", {"short_step_bias": "big"}, "'short_step_bias' must be 'auto' or a number >= 0, got 'big'"),

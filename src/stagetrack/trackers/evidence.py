@@ -28,6 +28,14 @@ the frames of the steps with s's action whose *labelled* action is a on the trai
 for hard input; a frame repeats when its most probable action is the previous frame's. Fed a
 one-hot vector, a tracker fitted on hard input computes exactly its hard likelihood.
 
+**Soft input, pooled with its most probable action.** The vector read as a posterior keeps the
+recognizer's confidence but trusts a calibration the released vectors do not have; its most
+probable action, with its confusions counted on the training trials as for hard input, is
+calibrated but blind to the confidence. The soft likelihood is their geometric pool,
+``l_soft ** (1 - w) * l_top ** w`` with ``w = top_weight`` (each with its own persistence): on the
+development folds the pool at 0.5 scored above either alone with every recognizer but one
+(README, "How a probability vector is read").
+
 **Temper.** The likelihood may be raised to a power ``temper`` (1 unless set): a flatter
 evidence for a recognizer whose errors the persistence model does not capture.
 """
@@ -63,6 +71,10 @@ class Evidence:
     prior: np.ndarray
     persistence: float = 0.0
     temper: float = 1.0
+    #: Soft input: the evidence of the vectors' most probable actions, counted as for hard input,
+    #: and its weight in the pooled likelihood (0: the vector alone).
+    top: Evidence | None = None
+    top_weight: float = 0.0
 
     def with_temper(self, temper: float) -> Evidence:
         """The same evidence raised to another power."""
@@ -73,14 +85,20 @@ class Evidence:
 
         ``repeats[i]`` says whether row i's most probable action is that of the frame before it.
         """
+        likelihood = self._untempered(observations, repeats)
+        if observations.ndim == 2 and self.top is not None and self.top_weight > 0.0:
+            counted = self.top._untempered(top_actions(observations), repeats)
+            likelihood = likelihood ** (1.0 - self.top_weight) * counted**self.top_weight
+        return likelihood if self.temper == 1.0 else likelihood**self.temper
+
+    def _untempered(self, observations: np.ndarray, repeats: np.ndarray) -> np.ndarray:
         if observations.ndim == 1:
             fresh = self.emission[:, observations].T
         else:
             weights = observations / self.prior
             weights /= weights.sum(axis=1, keepdims=True)
             fresh = weights @ self.emission.T
-        likelihood = self.persistence * repeats[:, None] + (1.0 - self.persistence) * fresh
-        return likelihood if self.temper == 1.0 else likelihood**self.temper
+        return self.persistence * repeats[:, None] + (1.0 - self.persistence) * fresh
 
     def hard_table(self) -> np.ndarray:
         """``(2, K, steps)``: the likelihood of every action index, after a different (0) or the same (1) action."""
@@ -90,13 +108,16 @@ class Evidence:
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON values."""
         return {"emission": self.emission.tolist(), "prior": self.prior.tolist(),
-                "persistence": self.persistence, "temper": self.temper}
+                "persistence": self.persistence, "temper": self.temper,
+                "top": None if self.top is None else self.top.to_dict(), "top_weight": self.top_weight}
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> Evidence:
-        """The evidence written by :meth:`to_dict`."""
+        """The evidence written by :meth:`to_dict` (without ``top``, as saved before it existed: none)."""
+        top = values.get("top")
         return cls(np.asarray(values["emission"], dtype=float), np.asarray(values["prior"], dtype=float),
-                   float(values["persistence"]), float(values["temper"]))
+                   float(values["persistence"]), float(values["temper"]),
+                   None if top is None else cls.from_dict(top), float(values.get("top_weight", 0.0)))
 
 
 def top_actions(observations: np.ndarray) -> np.ndarray:
@@ -111,14 +132,15 @@ def repeated(observations: np.ndarray) -> np.ndarray:
 
 
 def fit_evidence(
-    task: Task, trials: Sequence[Trial], observations: list[np.ndarray], per_step: bool = False
+    task: Task, trials: Sequence[Trial], observations: list[np.ndarray], per_step: bool = False, top_weight: float = 0.0
 ) -> Evidence:
     """Emissions, class prior and persistence fitted on training trials and their observations.
 
     ``observations[i]`` are trial i's action indices or probability vectors (one kind for all).
     Hard: emissions counted over every frame. Soft: emissions from the trials' action labels (the
-    recognizer's vector is its posterior over the true action). Persistence by EM given them.
-    ``per_step``: a row per step (shrunk towards its action's) instead of one per action.
+    recognizer's vector is its posterior over the true action), and, pooled with weight
+    ``top_weight``, the hard evidence of the vectors' most probable actions. Persistence by EM
+    given the emissions. ``per_step``: a row per step (shrunk towards its action's) instead of one per action.
     """
     n_actions = task.n_actions
     frames = np.concatenate([_as_vectors(o, n_actions) for o in observations])
@@ -143,7 +165,10 @@ def fit_evidence(
     for _ in range(EM_ITERATIONS):
         repeat = np.where(repeats, persistence / (persistence + (1.0 - persistence) * fresh), 0.0)
         persistence = float(repeat @ counts / could_repeat)
-    return Evidence(emission, prior, persistence)
+    if not soft:
+        return Evidence(emission, prior, persistence)
+    top = fit_evidence(task, trials, [top_actions(o) for o in observations], per_step)
+    return Evidence(emission, prior, persistence, top=top, top_weight=float(top_weight))
 
 
 def fixed_evidence(task: Task, p_match: float) -> Evidence:

@@ -64,6 +64,11 @@ SKIP_SHRINKAGE = 60.0
 #: development folds, where it raised every recognizer input and lowered every noisy simulated
 #: one (README, "How its settings were chosen"). Simulated noise gets 0: the most probable step.
 RECOGNIZER_SHORT_STEP_BIAS = 0.5
+#: Default ``top_weight``: soft evidence is the geometric pool of the vector read as a posterior
+#: and of its most probable action counted as for hard input, half each; chosen on the development
+#: folds, where it scored above either alone on the mean of the three recognizers (README, "How a
+#: probability vector is read").
+TOP_WEIGHT = 0.5
 #: The fixed evidence of the ablation: the paper's HMM emission.
 FIXED_MATCH = 0.7
 #: Frames filtered per block in :meth:`HSMM.predict_estimates` (bounds its memory on long trials).
@@ -88,6 +93,9 @@ class HSMM(Tracker):
     - ``lag_s``: report the step of the frame this many seconds back, smoothed with the frames since;
     - ``top1``: reduce probability vectors to their most probable action (hard evidence), for
       comparing hard with soft input in one run;
+    - ``top_weight``: soft input's likelihood is the vector's to the power ``1 - top_weight``
+      times that of its most probable action (counted as for hard input) to ``top_weight``
+      (0: the vector alone);
     - ``temper``: raise the evidence to this power (1: as learned; below 1: flatter);
     - ``overtime``: the probability that a step overruns its fitted duration (the long right tail);
     - ``skip_shrinkage``: how many trials' worth of "not skipped" a step's counted skip rate is
@@ -115,6 +123,7 @@ class HSMM(Tracker):
         skips: bool = True,
         lag_s: float = 0.0,
         top1: bool = False,
+        top_weight: float = TOP_WEIGHT,
         temper: float = 1.0,
         overtime: float = OVERTIME,
         skip_shrinkage: float = SKIP_SHRINKAGE,
@@ -129,6 +138,8 @@ class HSMM(Tracker):
                 raise DataError(f"hsmm: parameter {flag!r} must be true or false, got {value!r}")
         if not _is_number(lag_s) or not 0.0 <= lag_s < math.inf:
             raise DataError(f"hsmm: parameter 'lag_s' must be a number of seconds >= 0, got {lag_s!r}")
+        if not _is_number(top_weight) or not 0.0 <= top_weight <= 1.0:
+            raise DataError(f"hsmm: parameter 'top_weight' must lie in [0, 1], got {top_weight!r}")
         if not _is_number(temper) or not 0.0 < temper <= 1.0:
             raise DataError(f"hsmm: parameter 'temper' must lie in (0, 1], got {temper!r}")
         if not _is_number(overtime) or not 0.0 <= overtime < 1.0:
@@ -140,6 +151,7 @@ class HSMM(Tracker):
         self.durations, self.evidence, self.skips, self.top1 = durations, evidence, bool(skips), bool(top1)
         self.emissions = emissions
         self.lag_s, self.temper, self.overtime = float(lag_s), float(temper), float(overtime)
+        self.top_weight = float(top_weight)
         self.skip_shrinkage = float(skip_shrinkage)
         self.short_step_bias = short_step_bias if short_step_bias == "auto" else float(short_step_bias)
         self.lag_frames = int(round(self.lag_s * self.task.fps))
@@ -150,7 +162,8 @@ class HSMM(Tracker):
     def get_params(self) -> dict[str, Any]:
         """The constructor parameters."""
         return {"durations": self.durations, "evidence": self.evidence, "emissions": self.emissions, "skips": self.skips,
-                "lag_s": self.lag_s, "top1": self.top1, "temper": self.temper, "overtime": self.overtime,
+                "lag_s": self.lag_s, "top1": self.top1, "top_weight": self.top_weight, "temper": self.temper,
+                "overtime": self.overtime,
                 "skip_shrinkage": self.skip_shrinkage, "short_step_bias": self.short_step_bias}
 
     @classmethod
@@ -183,7 +196,9 @@ class HSMM(Tracker):
             source = source if observed else None
             observed = observed or own
             observations = [self._source_observations(source, t) for t in observed]
-            evidence = fit_evidence(self.task, observed, observations, per_step=self.emissions == "per-step")
+            evidence = fit_evidence(
+                self.task, observed, observations, per_step=self.emissions == "per-step", top_weight=self.top_weight
+            )
         self.trained_on_ = [t.name for t in own]
         self._install(self.durations_, evidence.with_temper(self.temper), self._resolved_bias(recognized))
         return self
