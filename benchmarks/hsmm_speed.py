@@ -8,7 +8,8 @@ for a bank of streams (a factory of thousands of stations on one machine). The t
 on synthetic trials drawn from the task's calibrated profile (so the chain has its real size: the
 HA4M task's tight step durations take the most phases), and fed their noisy actions as in
 ``speed.py`` (10 % of frames replaced), hard and soft; the bank gives every stream its own offset
-into that input. Rates are given per second of wall time and per second of this process's CPU
+into that input. The soft rows time a tracker fitted under soft input of the same kind (so that
+its evidence pools the vector with its most probable action, as in a ``--soft`` benchmark run). Rates are given per second of wall time and per second of this process's CPU
 time (one thread): on a shared machine the second is the one that measures the code. Prints a
 Markdown table and the command line; ``--out DIR`` also writes the table as a run folder
 (``results.csv`` and ``config.json``, :func:`stagetrack.run_folder.write_measurements`).
@@ -27,6 +28,7 @@ from threadpoolctl import threadpool_limits
 from speed import frames_per_second, long_input
 from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
 from stagetrack.durations import fit_durations
+from stagetrack.observations import RecognizerOutputs, add_noise
 from stagetrack.run_folder import script_command, write_measurements
 from stagetrack.trackers import make_tracker
 from stagetrack.trackers.hsmm import StreamBank
@@ -36,6 +38,16 @@ SYNTHETIC_NOTE = (
     "synthetic trials: the tracker is fitted on, and fed, trials drawn from the task's calibrated profile "
     "(10 % of the input frames replaced)"
 )
+
+
+def soft_outputs(trials: list, rng: np.random.Generator) -> RecognizerOutputs:
+    """Soft outputs of the training trials, of the kind ``long_input`` feeds: half on a noisy top-1, the rest at random."""
+    outputs = {}
+    for trial in trials:
+        n = trial.task.n_actions
+        top = add_noise(trial.ideal_actions, n, 0.1, rng)
+        outputs[trial.name] = 0.5 * rng.dirichlet(np.ones(n), trial.n_frames) + 0.5 * np.eye(n)[top]
+    return RecognizerOutputs("simulated", outputs, soft=True)
 
 
 def bank_rate(bank: StreamBank, frames: np.ndarray) -> tuple[float, float]:
@@ -78,17 +90,20 @@ def main(argv: list[str] | None = None) -> None:
     rng = np.random.default_rng(args.seed)
     trials = synthetic_trials(builtin_profiles()[args.task], N_TRAINING_TRIALS, args.seed)
     task = trials[0].task
-    tracker = make_tracker("hsmm", fit_durations(task, trials)).fit(trials)
+    fitted = fit_durations(task, trials)
+    trackers = {"hard": make_tracker("hsmm", fitted).fit(trials),
+                "soft": make_tracker("hsmm", fitted).fit(trials, source=soft_outputs(trials, rng))}
+    tracker = trackers["hard"]
     inputs = long_input(trials, args.frames, rng)
     rows = []
     with threadpool_limits(1):
         for kind, trial_inputs in inputs.items():
-            rows.append(rate_row("one stream, frame by frame", kind, *stream_rate(tracker, trial_inputs)))
+            rows.append(rate_row("one stream, frame by frame", kind, *stream_rate(trackers[kind], trial_inputs)))
         for n_streams in args.streams:
             for kind, trial_inputs in inputs.items():
                 flat = np.concatenate([np.asarray(o) for o in trial_inputs])
                 frames = bank_input(flat, n_streams, args.bank_frames, rng)
-                rate = bank_rate(StreamBank(tracker, n_streams), frames)
+                rate = bank_rate(StreamBank(trackers[kind], n_streams), frames)
                 rows.append(rate_row(f"bank of {n_streams:,} streams", kind, *rate))
     command = script_command(__file__, sys.argv[1:])
     print(f"{task.name}: {task.n_steps} steps, {tracker.chain_.n_states} states, {task.n_actions} actions, one thread\n")
