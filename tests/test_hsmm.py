@@ -235,9 +235,11 @@ def test_one_hot_soft_input_equals_hard_input_and_negative_probabilities_are_rej
         tracker.update(np.array([1.5, -0.5, 0.0]))
 
 
-@pytest.mark.parametrize("bias", [0.0, 2.0])
-def test_the_stream_bank_runs_the_same_maths_as_single_trackers(bias):
-    tracker = fitted_hsmm(short_step_bias=bias)
+@pytest.mark.parametrize(("bias", "source"), [(0.0, NOISY), (2.0, NOISY), (0.0, Runs(soft=True))],
+                         ids=["argmax", "biased", "pooled-soft-evidence"])
+def test_the_stream_bank_runs_the_same_maths_as_single_trackers(bias, source):
+    tracker = fitted_hsmm(source, short_step_bias=bias)
+    assert (tracker.evidence_.top is not None) == source.soft
     n_frames = min(t.n_frames for t in TRIALS[:5])
     streams = [NOISY.observations(t)[:n_frames] for t in TRIALS[:5]]
     bank = StreamBank(tracker, len(streams))
