@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from speed import frames_per_second, long_input
+from speed import NOISE_LEVEL, frames_per_second, long_input, soft_observations
 from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
 from stagetrack.durations import fit_durations
 from stagetrack.observations import RecognizerOutputs, add_noise
@@ -45,8 +45,7 @@ def soft_outputs(trials: list, rng: np.random.Generator) -> RecognizerOutputs:
     outputs = {}
     for trial in trials:
         n = trial.task.n_actions
-        top = add_noise(trial.ideal_actions, n, 0.1, rng)
-        outputs[trial.name] = 0.5 * rng.dirichlet(np.ones(n), trial.n_frames) + 0.5 * np.eye(n)[top]
+        outputs[trial.name] = soft_observations(add_noise(trial.ideal_actions, n, NOISE_LEVEL, rng), n, rng)
     return RecognizerOutputs("simulated", outputs, soft=True)
 
 

@@ -27,6 +27,7 @@ from stagetrack.splits import trials_by_task
 INPUT_KINDS = (("top-1", False, "drop"), ("soft (most probable)", True, "drop"),
                ("soft, outside classes as null (most probable)", True, "null"))
 
+
 def agreement(step_actions: np.ndarray, observed: np.ndarray, n_actions: int) -> tuple[float, np.ndarray]:
     """Share of frames where the observed action is the step's, and that share per step action."""
     right = observed == step_actions

@@ -58,6 +58,13 @@ def walk_trial(task: Task, name: str, rng: np.random.Generator) -> Trial:
     return make_trial(task, name, np.repeat(task.step_actions, frames), task.fps)
 
 
+def soft_observations(hard: np.ndarray, n_actions: int, rng: np.random.Generator) -> np.ndarray:
+    """A recognizer's soft output for the actions ``hard``: half its mass on each, the rest spread at random."""
+    soft = 0.5 * rng.dirichlet(np.ones(n_actions), len(hard))
+    soft[np.arange(len(hard)), hard] += 0.5
+    return soft
+
+
 def long_input(trials: list[Trial], n_frames: int, rng: np.random.Generator) -> dict[str, list[np.ndarray]]:
     """Hard and soft observations of ``n_frames`` frames in all: the trials' noisy actions, tiled.
 
@@ -70,9 +77,7 @@ def long_input(trials: list[Trial], n_frames: int, rng: np.random.Generator) -> 
     boundaries = boundaries[boundaries < n_frames]
     ideal = np.resize(np.concatenate([t.ideal_actions for t in trials]), n_frames)
     hard = add_noise(ideal, task.n_actions, NOISE_LEVEL, rng)
-    # A recognizer's soft output: half its mass on the reported action, the rest spread at random.
-    soft = 0.5 * rng.dirichlet(np.ones(task.n_actions), n_frames)
-    soft[np.arange(n_frames), hard] += 0.5
+    soft = soft_observations(hard, task.n_actions, rng)
     # What a recognizer hands over frame by frame: Python ints, or float64 vectors.
     return {"hard": [part.tolist() for part in np.split(hard, boundaries)], "soft": list(np.split(soft, boundaries))}
 

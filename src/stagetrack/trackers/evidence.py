@@ -165,7 +165,7 @@ def fit_evidence(
     for _ in range(EM_ITERATIONS):
         repeat = np.where(repeats, persistence / (persistence + (1.0 - persistence) * fresh), 0.0)
         persistence = float(repeat @ counts / could_repeat)
-    if not soft:
+    if not soft or top_weight == 0.0:
         return Evidence(emission, prior, persistence)
     top = fit_evidence(task, trials, [top_actions(o) for o in observations], per_step)
     return Evidence(emission, prior, persistence, top=top, top_weight=float(top_weight))
