@@ -28,6 +28,7 @@ def run(*args):
         (["reproduce", "--jobs", "-1"], "error: --jobs must be ≥ 1 (got -1)"),
         (["bench", "noise", "--nois", "0.1"], "error: No such option: --nois"),
         (["train"], "error: Missing option '--method'"),
+        (["train", "--method", "baseline"], "error: --method: 'baseline' is not a network tracker (expected one of task-lstm,"),
     ],
 )
 def test_a_bad_option_value_is_one_line_naming_the_flag(args, message, tmp_path):

@@ -222,7 +222,12 @@ def test_har_commands_report_bad_input_in_one_line(tmp_path):
     write_ha4m_like_folder(data, n_trials=1)
     runner = CliRunner()
     unknown = runner.invoke(app, ["har", "crossval", "--data", str(data), "--param", "widht=1", "--quiet"])
-    assert unknown.exit_code == 2 and "unknown recognizer parameter(s) widht" in unknown.output
+    assert unknown.exit_code == 2 and "--param: unknown recognizer parameter 'widht'" in unknown.output
+    for pair, expected in (("epochs=abc", "'epochs' must be an integer (got 'abc')"), ("causal=3", "'causal' must be true or false")):
+        typed = runner.invoke(app, ["har", "crossval", "--data", str(data), "--param", pair, "--quiet"])
+        assert typed.exit_code == 2 and expected in typed.output, typed.output
+    split = runner.invoke(app, ["har", "train", "--data", str(data), "--split", "bogus"])
+    assert split.exit_code == 2 and "--split must be 'random' or 'file' (got 'bogus')" in split.output
     np.save(data / "Synthetic" / "UpSkel" / "IDU900V001.npy", np.ones((42, 84)))
     wrong = runner.invoke(app, ["har", "crossval", "--data", str(data), "--quiet"])
     assert wrong.exit_code == 2 and "UpSkel array has shape (42, 84), expected (69, frames)" in wrong.output

@@ -104,3 +104,26 @@ def test_ikea_asm_pose_files_are_found_below_the_pose_root(tmp_path):
     (loaded,) = skeleton_trials([trial], get_layout("openpose-body25"), pose_root=tmp_path)
     assert loaded.skeleton.positions[:, 0, 0].tolist() == [0, 1, 2] and loaded.fps == 25
     assert loaded.labels.tolist() == [0, 0, 0]
+
+
+def test_raw_azure_kinect_masks_missing_bodies_and_rejects_nan_joints(tmp_path):
+    header = RAW_COLUMNS.replace(" ", "\t")
+    folder = tmp_path / "IDU001V009" / "Skeletons"
+    folder.mkdir(parents=True)
+
+    def write_frame(index: int, bad_joint: int | None = None) -> None:
+        rows = [header] + [
+            "\t".join(map(str, [0, j, 2, "nan" if j == bad_joint else j, 2 * j, 3 * j, 1, 0, 0, 0, 0, 0, 0, 0]))
+            for j in range(32)
+        ]
+        (folder / f"frame_{index}.txt").write_text("\n".join(rows) + "\n")
+
+    write_frame(0)
+    (folder / "frame_1.txt").write_text(header + "\n")  # no body in this frame
+    truth = tmp_path / "IDU001V009" / "Labels.txt"
+    trial = make_trial(load_task("ha4m_gear_train"), "IDU001V009", np.zeros(2, np.int64), 30, source=str(truth))
+    skeleton = read_trial_skeleton(trial, get_layout("azure-kinect"))
+    assert not skeleton.positions[1].any() and not skeleton.confidence[1].any()
+    write_frame(0, bad_joint=5)
+    with pytest.raises(DataError, match=r"Skeletons: frame 0, joint 5 .*nan"):
+        read_trial_skeleton(trial, get_layout("azure-kinect"))

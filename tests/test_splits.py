@@ -39,3 +39,8 @@ def test_file_split_uses_the_subsets_and_says_when_one_is_missing():
 def test_split_tasks_groups_by_task():
     splits = split_tasks(trials(10), "random", 0)
     assert list(splits) == ["lack_side_table"]
+
+
+def test_split_tasks_names_an_unknown_kind():
+    with pytest.raises(DataError, match="split kind 'bogus': expected one of random, file"):
+        split_tasks(trials(10), "bogus", 0)

@@ -96,8 +96,8 @@ def test_user_task_from_yaml(tmp_path):
     "content, field",
     [
         ({"name": "x", "actions": {"1": "a"}, "steps": [0, 1, 0]}, "actions"),
-        ({"name": "x", "actions": {"0": "n", "1": "a"}, "steps": [0, 2, 0]}, "not in 'actions'"),
-        ({"name": "x", "actions": {"0": "n", "1": "a"}, "steps": [1, 1, 0]}, "begin and end"),
+        ({"name": "x", "actions": {"0": "n", "1": "a"}, "steps": [0, 2, 0]}, "steps: action ids [2] are not in 'actions'"),
+        ({"name": "x", "actions": {"0": "n", "1": "a"}, "steps": [1, 1, 0]}, "steps: must begin and end"),
         ({"name": "X Y", "actions": {"0": "n", "1": "a"}, "steps": [0, 1, 0]}, "name"),
         ({"name": "x", "actions": {"0": "n", "1": "a"}}, "steps"),
     ],

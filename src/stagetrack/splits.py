@@ -66,5 +66,8 @@ def file_split(trials: Sequence[Trial]) -> Split:
 
 def split_tasks(trials: Sequence[Trial], kind: SplitKind, seed: int) -> dict[str, Split]:
     """One split per task."""
-    make = {"random": lambda ts: random_split(ts, seed), "file": file_split}[kind]
+    makers = {"random": lambda ts: random_split(ts, seed), "file": file_split}
+    if kind not in makers:
+        raise DataError(f"split kind {kind!r}: expected one of {', '.join(makers)}")
+    make = makers[kind]
     return {name: make(group) for name, group in trials_by_task(trials).items()}

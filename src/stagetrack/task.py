@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
 from stagetrack.errors import DataError
 
@@ -45,16 +45,18 @@ class Task(BaseModel):
             raise ValueError("action names must be unique")
         return dict(sorted(actions.items()))
 
-    @model_validator(mode="after")
-    def _steps_use_known_actions(self) -> Task:
-        unknown = sorted(set(self.steps) - set(self.actions))
+    @field_validator("steps")
+    @classmethod
+    def _steps_use_known_actions(cls, steps: list[int], info: ValidationInfo) -> list[int]:
+        # ``actions`` is validated first; when it failed, its own error says so.
+        unknown = sorted(set(steps) - set(info.data.get("actions", steps)))
         if unknown:
-            raise ValueError(f"steps use action ids {unknown} that are not in 'actions'")
-        if self.steps[0] != NULL or self.steps[-1] != NULL:
-            raise ValueError("steps must begin and end with the null action 0")
-        if NULL in self.steps[1:-1]:
-            raise ValueError("only the first and last steps may be null")
-        return self
+            raise ValueError(f"action ids {unknown} are not in 'actions'")
+        if steps[0] != NULL or steps[-1] != NULL:
+            raise ValueError("must begin and end with the null action 0")
+        if NULL in steps[1:-1]:
+            raise ValueError("only the first and last step may be null")
+        return steps
 
     @cached_property
     def action_ids(self) -> tuple[int, ...]:
@@ -188,5 +190,6 @@ def _task_from_file(path: Path) -> Task:
 def describe_validation_error(error: ValidationError) -> str:
     """One line per problem, each naming the field: 'steps.3: ...'."""
     return "; ".join(
-        f"{'.'.join(str(p) for p in e['loc']) or '(top level)'}: {e['msg']}" for e in error.errors()
+        f"{'.'.join(str(p) for p in e['loc']) or '(top level)'}: {e['msg'].removeprefix('Value error, ')}"
+        for e in error.errors()
     )

@@ -7,7 +7,7 @@ import re
 import shlex
 import sys
 from pathlib import Path
-from typing import Annotated, Any, Callable, Optional
+from typing import Annotated, Any, Callable, Optional, get_args
 
 import typer
 from rich.console import Console
@@ -17,6 +17,7 @@ from typer.core import TyperGroup
 
 from stagetrack.config import BenchConfig, default_jobs
 from stagetrack.errors import DataError
+from stagetrack.splits import SplitKind
 from stagetrack.trackers import TRACKERS
 
 console = Console(stderr=True)
@@ -38,6 +39,14 @@ def existing_folder(path: Optional[Path]) -> Optional[Path]:
     return path
 
 
+def split_kind(value: Optional[str]) -> Optional[str]:
+    """Typer callback: the value, if it names a kind of split (None passes)."""
+    kinds = get_args(SplitKind)
+    if value is not None and value not in kinds:
+        raise BadParameter(f"must be {' or '.join(map(repr, kinds))} (got {value!r})")
+    return value
+
+
 RequiredDataOption = Annotated[
     Path, typer.Option("--data", help="dataset folder (IKEA ASM, HA4M or a parent of both)", callback=existing_folder)
 ]
@@ -50,7 +59,10 @@ DataOption = Annotated[
 ]
 SplitOption = Annotated[
     Optional[str],
-    typer.Option("--split", help="random (70:10:20 per task) or file (the dataset's own)", show_default=config_default("split")),
+    typer.Option(
+        "--split", help="random (70:10:20 per task) or file (the dataset's own)", callback=split_kind,
+        show_default=config_default("split"),
+    ),
 ]
 SplitSeedsOption = Annotated[
     Optional[int],
@@ -99,6 +111,8 @@ def _one_line(error: UsageError) -> str:
         flag = "/".join(getattr(error.param, "opts", None) or [error.param.name])
         if error.message.startswith("Input should be"):
             return f"{flag} must be{error.message.removeprefix('Input should be')}"
+        if error.message.startswith("must be"):
+            return f"{flag} {error.message}"
         return f"{flag}: {error.message}"
     return error.format_message().replace("\n", " ")
 

@@ -107,7 +107,7 @@ def har_predict(
     trials: Annotated[Optional[str], typer.Option("--trials", help="comma-separated trial names; default: all")] = None,
     pose_root: PoseRootOption = None,
     out: Annotated[Path, typer.Option("--out", help="folder to write <name>.probs.npz and <name>.json")] = Path("predictions"),
-    name: Annotated[Optional[str], typer.Option("--name", help="recognizer name (default: the checkpoint's layout)")] = None,
+    name: Annotated[Optional[str], typer.Option("--name", help="recognizer name (default: stgcn-<layout>, the checkpoint's layout)")] = None,
 ) -> None:
     """Per-frame class probabilities of every trial, as ``<name>.probs.npz`` and the top-1 results ``<name>.json``."""
     from stagetrack.datasets.recognizers import write_outputs
@@ -213,18 +213,38 @@ def _recognizer_params(layout: str, pairs: Optional[list[str]], path: Optional[P
             raise DataError(f"{path}: cannot read recognizer parameters ({error})") from error
         if not isinstance(settings, dict):
             raise DataError(f"{path}: expected a mapping of parameter: value")
+    known = SkeletonRecognizer().get_params()
+    for name, value in settings.items():
+        _check_param(name, value, known, str(path))
     for pair in pairs or []:
         key, sep, value = pair.partition("=")
         if not sep:
             raise DataError(f"--param {pair!r}: expected NAME=VALUE")
-        settings[key.strip()] = yaml.safe_load(value)
-    known = SkeletonRecognizer().get_params()
-    unknown = sorted(set(settings) - set(known))
-    if unknown:
-        raise DataError(f"unknown recognizer parameter(s) {', '.join(unknown)}; expected some of {', '.join(known)}")
+        settings[key.strip()] = _check_param(key.strip(), yaml.safe_load(value), known, "--param")
     if "lr_steps" in settings:
         settings["lr_steps"] = tuple(settings["lr_steps"])
     return settings | {"layout": layout}
+
+
+def _check_param(name: str, value: Any, known: dict[str, Any], where: str) -> Any:
+    """``value``, if ``name`` is a recognizer parameter and ``value`` has the type of its default; else a DataError."""
+    from stagetrack.errors import DataError
+
+    if name not in known:
+        raise DataError(f"{where}: unknown recognizer parameter {name!r}; expected one of {', '.join(known)}")
+    default = known[name]
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    expected, ok = {
+        bool: ("true or false", isinstance(value, bool)),
+        int: ("an integer", number and isinstance(value, int)),
+        float: ("a number", number),
+        str: ("a string", isinstance(value, str)),
+        list: ("a list of numbers", isinstance(value, list) and all(isinstance(v, (int, float)) for v in value)),
+        type(None): ("a number or null", value is None or number),
+    }[type(default)]
+    if not ok:
+        raise DataError(f"{where}: recognizer parameter {name!r} must be {expected} (got {value!r})")
+    return value
 
 
 def _hold_out(trials: list, share: float, seed: int) -> tuple[list, list]:

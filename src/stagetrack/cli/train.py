@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Annotated
 
 import typer
+from typer._click.exceptions import BadParameter
 
 from stagetrack.cli.common import (
     ConfigOption,
@@ -19,9 +20,22 @@ from stagetrack.cli.common import (
 )
 
 
+def network_method(method: str) -> str:
+    """Typer callback: the method, if it names a tracker with a network to train and save."""
+    from stagetrack.trackers import TRACKERS, tracker_class
+    from stagetrack.trackers.neural import NeuralTracker
+
+    networks = [name for name in TRACKERS if issubclass(tracker_class(name), NeuralTracker)]
+    if method not in networks:
+        raise BadParameter(f"{method!r} is not a network tracker (expected one of {', '.join(networks)})")
+    return method
+
+
 @reports_data_errors
 def train(
-    method: Annotated[str, typer.Option("--method", help="a network tracker: task-lstm, action-lstm, ...")],
+    method: Annotated[
+        str, typer.Option("--method", help="a network tracker: task-lstm, action-lstm, trial-lstm", callback=network_method)
+    ],
     data: DataOption = None,
     split: SplitOption = None,
     seed: Annotated[int, typer.Option("--seed", help="split seed")] = 0,

@@ -90,8 +90,9 @@ def synthetic_trials(profile: SyntheticProfile, n_trials: int, seed: int = 0) ->
 
 
 def synthetic_dataset(n_trials: int = 40, seed: int = 0, tasks: Sequence[str] | None = None) -> list[Trial]:
-    """The built-in default: trials of every built-in task (or of ``tasks``), drawn from the calibrated profiles.
+    """``n_trials`` trials of every built-in task (or of ``tasks``), drawn from the calibrated profiles.
 
+    The benchmarks' built-in default draws ``BenchConfig.synthetic_trials`` (15) per task.
     ``tasks`` are built-in task names, with or without the ``synthetic_`` prefix.
     """
     profiles = builtin_profiles()

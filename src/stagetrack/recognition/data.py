@@ -97,8 +97,10 @@ def _feature_array(folder: str, read: Callable[[Path], np.ndarray]) -> Callable[
 def _raw_frames(ground_truth: Path, name: str, layout: Layout) -> Skeleton:
     folder = ground_truth.parent / "Skeletons"
     positions, confidence = read_raw_body(folder)
-    # Frames without a body have NaN positions from the reader: missing, by their confidence 0.
-    return make_skeleton(np.nan_to_num(positions), confidence, layout, str(folder))
+    # Joints of confidence 0 (frames without a body among them, NaN from the reader) are masked
+    # anyway; a NaN anywhere else is bad data, which make_skeleton reports.
+    positions = np.where((confidence == 0)[..., None], np.nan_to_num(positions), positions)
+    return make_skeleton(positions, confidence, layout, str(folder))
 
 
 _HA4M_READERS = {

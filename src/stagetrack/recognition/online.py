@@ -4,7 +4,7 @@ It normalises each frame causally (:class:`~stagetrack.skeletons.sequence.Normal
 frames its window needs in a ring buffer and classifies the window that ends at the newest frame:
 the same numbers as :meth:`SkeletonRecognizer.predict_proba` on the whole recording (tested), at
 the cost of one network pass per frame, on torch's current number of threads. ``bfloat16=True``
-runs the network under ``torch.autocast`` in bfloat16: about 1.5 times faster on CPUs with
+runs the network under ``torch.autocast`` in bfloat16: about 1.3 times faster on CPUs with
 bfloat16 instructions (AVX-512 BF16, AMX; measured on this project's machine), probabilities
 within 0.02 of float32 (tested).
 """

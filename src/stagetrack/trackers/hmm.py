@@ -89,8 +89,9 @@ class HMMFilter(_FixedHMM):
     A recognizer's vector is its posterior over the action, not a likelihood: fitted under a soft
     input source, the tracker measures the recognizer's class prior ``class_prior_`` (its mean
     output on the task's training trials) and divides it out, ``w = (q / prior) / sum(q / prior)``,
-    so that the null class, which sums every class outside the task, stops dominating. Without
-    that fit (or for hard input) ``w = q``.
+    so that the classes the recognizer favours overall (null above all, and more so when the classes
+    outside the task are summed into it, ``--outside-classes null``) stop dominating. Without that
+    fit (or for hard input) ``w = q``.
     """
 
     name = "hmm"
