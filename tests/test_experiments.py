@@ -10,6 +10,7 @@ from typer.testing import CliRunner
 from stagetrack.cli import app
 from stagetrack.config import load_config
 from stagetrack.durations import FittedTask
+from stagetrack.errors import DataError
 from stagetrack.experiments import run_benchmark
 
 RULE_AND_HMM = "baseline,baseline-prob,hmm,hmm-viterbi"
@@ -139,7 +140,7 @@ def test_a_config_file_sets_options_and_the_command_line_wins(tmp_path):
     config = load_config(path, seeds=5)
     assert config.methods == ["baseline"] and config.noise == [0.1, 0.2] and config.seeds == 5
     path.write_text("noise: [2.0]\n")
-    with pytest.raises(Exception, match="bench.yaml.*noise"):
+    with pytest.raises(DataError, match="bench.yaml.*noise"):
         load_config(path)
     np.testing.assert_equal(load_config(None).noise, [0.0, 0.1, 0.2, 0.3, 0.5])
 

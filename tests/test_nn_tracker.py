@@ -9,6 +9,7 @@ import pytest
 pytestmark = pytest.mark.nn
 torch = pytest.importorskip("torch")
 
+from nettools import sharpen  # noqa: E402
 from stagetrack.durations import fit_durations  # noqa: E402
 from stagetrack.errors import DataError  # noqa: E402
 from stagetrack.observations import add_noise  # noqa: E402
@@ -25,6 +26,8 @@ TINY = {
 METHODS = list(TINY)
 PAPER = ["task-lstm", "action-lstm"]
 MODES = [(m, "stream") for m in METHODS] + [(m, "window") for m in PAPER]
+# Networks sharpened so that they change step (see nettools.sharpen); action-lstm's chain does not.
+SHARPENED = ("task-lstm", "trial-lstm")
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +50,10 @@ def tiny(method: str, **params):
 def tracker(request, toy):
     method, inference = request.param
     fitted, train, _ = toy
-    return make_tracker(method, fitted, **tiny(method, inference=inference)).fit(train)
+    tracker = make_tracker(method, fitted, **tiny(method, inference=inference)).fit(train)
+    if method in SHARPENED:
+        sharpen(tracker)
+    return tracker
 
 
 def run(tracker, observations) -> np.ndarray:
@@ -84,6 +90,8 @@ def test_state_survives_json_and_restores_into_another_tracker(tracker, toy, cut
     np.testing.assert_array_equal([tracker.update(o) for o in observations[cut:]], uninterrupted[cut:])
 
     other = make_tracker(tracker.name, fitted, **tiny(tracker.name, **tracker.inference_settings())).fit(train)
+    if tracker.name in SHARPENED:
+        sharpen(other)
     other.set_state(snapshot)
     np.testing.assert_array_equal([other.update(o) for o in observations[cut:]], uninterrupted[cut:])
 

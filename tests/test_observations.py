@@ -44,7 +44,7 @@ def test_observations_that_do_not_fit_the_task_are_clear_errors():
     from stagetrack.trackers import make_tracker
 
     trial = make_trial(TASK, "t", np.repeat([0, 3, 5, 3, 5, 0], 20), TASK.fps)
-    assert check_observations(TASK, trial.ideal_actions) is not None
+    np.testing.assert_array_equal(check_observations(TASK, trial.ideal_actions), trial.ideal_actions)
     with pytest.raises(DataError, match=r"action indices must lie in 0\.\.5 .*found 0\.\.9"):
         check_observations(TASK, np.array([0, 9]))
     with pytest.raises(DataError, match=r"\(frames, 6\) probabilities.*shape \(4, 3\)"):

@@ -8,6 +8,7 @@ import pytest
 
 from stagetrack.errors import DataError
 
+from nettools import sharpen
 from stagetrack.durations import fit_durations
 from stagetrack.observations import add_noise
 from stagetrack.task import Task
@@ -38,6 +39,8 @@ PARAMS = {
     "action-lstm": TINY | {"epochs": 1, "min_steps": 0, "wait_s": 0.0},
     "trial-lstm": TINY | {"max_epochs": 1},
 }
+# The networks whose sharpened outputs change step on the test trial (action-lstm's chain does not).
+SHARPENED = ("task-lstm", "trial-lstm")
 OBSERVATIONS = add_noise(TEST_TRIAL.ideal_actions, TASK.n_actions, 0.1, np.random.default_rng(1))
 
 
@@ -54,7 +57,11 @@ def online_tracker(name: str):
         raise
     if not cls.online:
         pytest.skip(f"{name} is an offline reference decoder")
-    return make_tracker(name, FITTED, **PARAMS.get(name, {})).fit(TRIALS[:4])
+    tracker = make_tracker(name, FITTED, **PARAMS.get(name, {})).fit(TRIALS[:4])
+    if name in SHARPENED:
+        sharpen(tracker)
+    return tracker
+
 
 
 # Module scope: trackers that learn are fitted once; every test starts its runs from a reset.
@@ -156,3 +163,9 @@ def test_estimate_reports_the_current_step(tracker):
             assert 0.0 <= estimate.confidence <= 1.0
     estimates = tracker.predict_estimates(OBSERVATIONS)
     np.testing.assert_array_equal(estimates.steps, tracker.predict(OBSERVATIONS))
+
+
+@pytest.mark.parametrize("name", SHARPENED)
+def test_the_sharpened_networks_change_step_on_the_test_trial(name):
+    steps = run(online_tracker(name), OBSERVATIONS)
+    assert len(np.unique(steps)) > 2 and (np.diff(steps) != 0).sum() > 2
