@@ -8,6 +8,7 @@ import pytest
 
 from livetools import StateLog, client, endpoint, network, steps_per_frame, wait_alive, wait_until, zenoh
 from stagetrack.datasets import open_data
+from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
 from stagetrack.durations import fit_durations
 from stagetrack.live.config import ServeConfig
 from stagetrack.live.replay import Recording, replay
@@ -23,6 +24,13 @@ def side_tables(shared_data):
     folder = open_data(shared_data)
     trials = folder.trials(["lack_side_table"])
     return trials, folder.recognizer("stgcn", trials), folder.recognizer("stgcn", trials, soft=True)
+
+
+@pytest.fixture(scope="module")
+def synthetic_side_table():
+    """The Lack Side Table fitted on synthetic trials: the tests of message handling need no real data."""
+    trials = synthetic_trials(builtin_profiles()["lack_side_table"], 5, seed=2)
+    return fit_durations(trials[0].task, trials)
 
 
 def serve(stations, trackers, **settings):
@@ -57,9 +65,8 @@ def test_published_steps_equal_predict_frame_for_frame(side_tables, method, soft
     assert [s.seq for s in published] == sorted({s.seq for s in published})
 
 
-def test_bad_messages_are_counted_and_never_stop_the_service(side_tables):
-    trials = side_tables[0]
-    fitted = fit_durations(trials[0].task, trials)
+def test_bad_messages_are_counted_and_never_stop_the_service(synthetic_side_table, caplog):
+    fitted = synthetic_side_table
     service, where = serve(["s1", "s2"], {s: make_tracker("hmm", fitted) for s in ("s1", "s2")})
     n_actions = fitted.task.n_actions
     good = lambda frame, **extra: json.dumps({"timestamp": time.time(), "frame": frame, "action": 0} | extra)  # noqa: E731
@@ -69,6 +76,7 @@ def test_bad_messages_are_counted_and_never_stop_the_service(side_tables):
             ("s1", b"{not json"),
             ("s1", b'{"timestamp": 1.0, "frame": 2}'),
             ("s1", json.dumps({"timestamp": 1.0, "frame": 0, "probs": [0.5, 0.5]})),
+            ("s1", json.dumps({"timestamp": 1.0, "frame": 1, "probs": [float("nan")] * n_actions})),
             ("nobody", good(0)),
             ("s1", good(5)),
             ("s1", good(5)),
@@ -86,15 +94,27 @@ def test_bad_messages_are_counted_and_never_stop_the_service(side_tables):
         states = wait_for_states(session, ["s1", "s2"], timeout_s=5)
         replies = list(session.get("stagetrack/@stats/*", timeout=2))
     counts = json.loads(replies[0].ok.payload.to_bytes())
-    assert counts["counts"]["malformed"] == 2 and counts["counts"]["unknown_station"] == 1 and counts["counts"]["invalid"] == 1
+    assert counts["counts"]["malformed"] == 3 and counts["counts"]["unknown_station"] == 1 and counts["counts"]["invalid"] == 1
     s1 = counts["stations"]["s1"]
-    assert (s1["duplicate"], s1["out_of_order"], s1["invalid"], s1["malformed"], s1["processed"]) == (1, 1, 1, 2, 2)
+    assert (s1["duplicate"], s1["out_of_order"], s1["invalid"], s1["malformed"], s1["processed"]) == (1, 1, 1, 3, 2)
+    logged = [r.getMessage() for r in caplog.records if r.name == "stagetrack.live.service"]
+    for kind, n in (("malformed", 3), ("unknown_station", 1), ("invalid", 1)):
+        assert sum(m.startswith(f"[{kind} #") for m in logged) == n, logged
+    assert any("NaN" in m for m in logged), logged
     assert states["s1"].frame == 6 and states["s1"].reason == "query" and states["s2"].frame == 0
 
 
-def test_silent_station_is_reported_stale_and_fresh_again(side_tables):
-    trials = side_tables[0]
-    fitted = fit_durations(trials[0].task, trials)
+def test_a_flood_of_bad_messages_logs_the_first_ten_then_one_in_a_thousand(synthetic_side_table, caplog):
+    service, _ = serve(["s1"], {"s1": make_tracker("baseline", synthetic_side_table)})
+    for _ in range(2000):
+        service._take("stagetrack/s1/obs", b"{not json")
+    logged = [r.getMessage() for r in caplog.records if r.name == "stagetrack.live.service"]
+    assert [m.split("]")[0] for m in logged] == [f"[malformed #{n}" for n in (*range(1, 11), 1000, 2000)]
+    assert service.counts["malformed"] == 2000 and service.stations["s1"].counts["malformed"] == 2000
+
+
+def test_silent_station_is_reported_stale_and_fresh_again(synthetic_side_table):
+    fitted = synthetic_side_table
     service, where = serve(["s1"], {"s1": make_tracker("baseline", fitted)}, stale_after_s=0.3, rate_hz=20)
     with service, client(where) as session:
         log = StateLog(session)
