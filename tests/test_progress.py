@@ -64,6 +64,7 @@ def test_in_a_terminal_bars_go_and_no_log_lines_stay():
     console = Console(file=stream, force_terminal=True, width=120)
     with Progress(console, interval_s=0.01) as progress:
         progress.update(progress.add("scoring noise 0.3", total=2), advance=2)
+    assert "scoring noise 0.3" in stream.getvalue()
     assert "started" not in stream.getvalue() and "done in" not in stream.getvalue()
 
 
