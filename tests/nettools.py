@@ -1,5 +1,8 @@
 """Test helpers for the neural trackers."""
 
+#: The networks whose sharpened outputs change step on a toy trial (action-lstm's chain does not).
+SHARPENED = ("task-lstm", "trial-lstm")
+
 
 def sharpen(tracker) -> None:
     """Scale a barely trained network's output weights, so that its step follows its hidden state.

@@ -9,7 +9,7 @@ import pytest
 pytestmark = pytest.mark.nn
 torch = pytest.importorskip("torch")
 
-from nettools import sharpen  # noqa: E402
+from nettools import SHARPENED, sharpen  # noqa: E402
 from stagetrack.durations import fit_durations  # noqa: E402
 from stagetrack.errors import DataError  # noqa: E402
 from stagetrack.observations import add_noise  # noqa: E402
@@ -26,8 +26,6 @@ TINY = {
 METHODS = list(TINY)
 PAPER = ["task-lstm", "action-lstm"]
 MODES = [(m, "stream") for m in METHODS] + [(m, "window") for m in PAPER]
-# Networks sharpened so that they change step (see nettools.sharpen); action-lstm's chain does not.
-SHARPENED = ("task-lstm", "trial-lstm")
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import pytest
 
 from stagetrack.errors import DataError
 
-from nettools import sharpen
+from nettools import SHARPENED, sharpen
 from stagetrack.durations import fit_durations
 from stagetrack.observations import add_noise
 from stagetrack.task import Task
@@ -39,8 +39,6 @@ PARAMS = {
     "action-lstm": TINY | {"epochs": 1, "min_steps": 0, "wait_s": 0.0},
     "trial-lstm": TINY | {"max_epochs": 1},
 }
-# The networks whose sharpened outputs change step on the test trial (action-lstm's chain does not).
-SHARPENED = ("task-lstm", "trial-lstm")
 OBSERVATIONS = add_noise(TEST_TRIAL.ideal_actions, TASK.n_actions, 0.1, np.random.default_rng(1))
 
 

@@ -11,6 +11,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from stagetrack.errors import DataError
 from stagetrack.splits import SplitKind
+from stagetrack.task import OutsideClasses
 from stagetrack.trackers import TRACKERS, parse_method
 
 PAPER_METHODS = ["baseline", "baseline-prob", "hmm", "hmm-viterbi", "task-lstm", "action-lstm"]
@@ -60,7 +61,7 @@ class BenchConfig(BaseModel):
     )
     predictions: str = "stgcn"
     soft: bool = Field(default=False, description="feed recognizer probability vectors instead of top-1")
-    outside_classes: Literal["drop", "null"] = Field(
+    outside_classes: OutsideClasses = Field(
         default="drop", description="soft input: leave out the recognizer's classes outside the task, or count them as null"
     )
     synthetic_trials: int = Field(default=15, ge=2, description="synthetic trials per task (as many as the real Lack tasks have)")

@@ -241,7 +241,7 @@ def _fit_groups(config: BenchConfig, splits: SplitsBySeed, conditions: Sequence[
                 tasks = list(dict.fromkeys(f.task for f in fits))
                 what = task_title(tasks[0]) if len(tasks) == 1 else f"{len(tasks)} tasks"
                 label = f"{method} · {what} · split {seed}"
-                yield _FitGroup(seed, method, label, fits, durations, train, validation, hasattr(cls, "training_params"))
+                yield _FitGroup(seed, method, label, fits, durations, train, validation, trains_network(cls))
 
 
 def _shared_training(tracker: Tracker, train: list[Trial]) -> Hashable:
@@ -295,13 +295,18 @@ def _one_torch_thread() -> None:
         sys.modules["torch"].set_num_threads(1)
 
 
+def trains_network(tracker: Tracker | type[Tracker]) -> bool:
+    """True for a tracker (or tracker class) with a network, which a models folder stores."""
+    return hasattr(tracker, "training_params")
+
+
 def _fit_one(
     config: BenchConfig, method: str, fitted: FittedTask, train: list[Trial], validation: list[Trial],
     split_seed: int, source: InputSource | None,
 ) -> Tracker:
     tracker = make_tracker(method, fitted, **config.method_params.get(method, {}))
     # Networks are stored by their training (nn.store); trackers that fit in a moment are refitted.
-    if config.models_dir is not None and hasattr(tracker, "training_params"):
+    if config.models_dir is not None and trains_network(tracker):
         from stagetrack.nn.store import load_or_fit
 
         return load_or_fit(

@@ -11,6 +11,7 @@ import json
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
+from typing import Literal, get_args
 
 import numpy as np
 import yaml
@@ -20,7 +21,8 @@ from stagetrack.errors import DataError
 
 NULL = 0
 #: What :meth:`Task.action_probabilities` may do with a recognizer's classes outside the task: leave them out, or count them as null.
-OUTSIDE_CLASSES = ("drop", "null")
+OutsideClasses = Literal["drop", "null"]
+OUTSIDE_CLASSES = get_args(OutsideClasses)
 
 
 class Task(BaseModel):
@@ -108,7 +110,7 @@ class Task(BaseModel):
         return lookup[ids]
 
     def action_probabilities(
-        self, class_probs: np.ndarray, outside: str = "drop", where: str = "class probabilities"
+        self, class_probs: np.ndarray, outside: OutsideClasses = "drop", where: str = "class probabilities"
     ) -> np.ndarray:
         """A recognizer's probabilities over its dataset's classes ``(frames, n_classes)`` as
         probabilities of the task's actions ``(frames, n_actions)``, rows summing to 1.

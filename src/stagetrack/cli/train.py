@@ -22,10 +22,10 @@ from stagetrack.cli.common import (
 
 def network_method(method: str) -> str:
     """Typer callback: the method, if it names a tracker with a network to train and save."""
+    from stagetrack.experiments import trains_network
     from stagetrack.trackers import TRACKERS, tracker_class
-    from stagetrack.trackers.neural import NeuralTracker
 
-    networks = [name for name in TRACKERS if issubclass(tracker_class(name), NeuralTracker)]
+    networks = [name for name in TRACKERS if trains_network(tracker_class(name))]
     if method not in networks:
         raise BadParameter(f"{method!r} is not a network tracker (expected one of {', '.join(networks)})")
     return method
