@@ -13,7 +13,7 @@ from stagetrack.errors import DataError
 from stagetrack.observations import RecognizerOutputs, SimulatedNoise, add_noise
 from stagetrack.task import Task
 from stagetrack.trackers import make_tracker
-from stagetrack.trackers.evidence import fit_evidence
+from stagetrack.trackers.evidence import Evidence, fit_evidence
 from stagetrack.trackers.hsmm import HSMM, OVERTIME_SCALE, RECOGNIZER_SHORT_STEP_BIAS, StreamBank
 from stagetrack.trackers.phase_chain import MAX_SKIPS
 from stagetrack.trial import make_trial
@@ -296,6 +296,21 @@ def test_steps_with_the_same_action_share_their_evidence_unless_counted_per_step
     assert not np.allclose(shared[0], shared[1])
     per_step = fitted_hsmm(source, emissions="per-step").evidence_.emission
     assert not np.array_equal(per_step[0], per_step[3])
+
+
+def test_observations_sampled_from_the_evidence_follow_its_rows_and_persistence():
+    emission = np.array([[0.9, 0.1, 0.0], [0.2, 0.0, 0.8]])
+    steps = np.repeat([0, 1], 20_000)
+    rng = np.random.default_rng(0)
+    fresh = Evidence(emission, np.full(3, 1 / 3)).sample(steps, rng)
+    for step in (0, 1):
+        counts = np.bincount(fresh[steps == step], minlength=3) / 20_000
+        np.testing.assert_allclose(counts, emission[step], atol=0.01)
+    sticky = Evidence(emission, np.full(3, 1 / 3), persistence=0.9).sample(steps, rng)
+    # A frame repeats with probability 0.9, and emits afresh the same action some of the time too.
+    changes = np.mean(sticky[1:] != sticky[:-1])
+    assert 0.1 * 0.15 < changes < 0.1 * 0.45
+    assert np.mean(sticky[steps == 1] == 2) == pytest.approx(0.8, abs=0.03)
 
 
 @pytest.mark.parametrize("soft", [False, True], ids=["top1", "probabilities"])

@@ -123,6 +123,22 @@ def test_predict_equals_updates_after_reset(tracker):
     np.testing.assert_array_equal(tracker.predict(OBSERVATIONS), online)
 
 
+class TensorLike:
+    """Looks like a vector of the task's size to a quick test (a torch tensor does), but is not an ndarray."""
+
+    ndim = 1
+    shape = (4,)
+
+    def __len__(self):
+        return 4
+
+    def argmax(self):
+        return 0
+
+    def item(self):
+        return 0.25
+
+
 @pytest.mark.parametrize(
     ("observation", "message"),
     [
@@ -133,8 +149,10 @@ def test_predict_equals_updates_after_reset(tracker):
         (np.array([0.5, np.nan, 0.2, 0.3]), r"soft observation holds NaN"),
         (np.array([]), r"observation is a vector of shape \(0,\)"),
         (np.full((1, 4), 0.25), r"observation is a vector of shape \(1, 4\)"),
+        (np.full((4, 1), 0.25), r"observation is a vector of shape \(4, 1\)"),
         ("a", r"observation is str, expected an action index"),
         (True, r"observation is bool"),
+        (TensorLike(), r"observation is TensorLike, expected an action index"),
     ],
 )
 def test_update_rejects_what_is_not_an_observation_of_the_task(tracker, observation, message):

@@ -7,6 +7,7 @@ pytestmark = pytest.mark.nn
 torch = pytest.importorskip("torch")
 
 from stagetrack.durations import fit_durations  # noqa: E402
+from stagetrack.errors import DataError  # noqa: E402
 from stagetrack.metrics import macro_f1  # noqa: E402
 from stagetrack.observations import RecognizerOutputs, SimulatedNoise, add_noise, simulated_input  # noqa: E402
 from stagetrack.trackers.trial_lstm import VALIDATION_NOISE, TrialLSTM  # noqa: E402
@@ -96,3 +97,36 @@ def test_recognizer_outputs_change_the_training(nn_toy):
     har = TrialLSTM(fitted, **TINY).fit(train, source=recognizer(train, False))
     assert torch.equal(plain.model_.out.weight, again.model_.out.weight)  # simulated noise: the source is not read
     assert not torch.equal(plain.model_.out.weight, har.model_.out.weight)
+
+
+@pytest.mark.parametrize(("soft", "sampled"), [(False, True), (True, False)], ids=["top1", "probabilities"])
+def test_sampled_trials_are_added_to_every_epoch_of_a_top1_recognizer_run_only(soft, sampled, nn_toy):
+    task, trials = nn_toy
+    train = trials[:8]
+    source = recognizer(train, soft)
+    tracker = TrialLSTM(fit_durations(task, train), **TINY, sampled_trials=4).fit(train, source=source)
+    # 8 trials a batch of 4 are 2 optimiser steps per epoch; 4 sampled trials add one more.
+    assert tracker.steps_ == 6 * (3 if sampled else 2)
+    assert ("sampled_trials" in tracker.training_params(source)) is sampled
+    assert "sampled_trials" not in tracker.training_params(SimulatedNoise(0.3, 0))
+    assert "sampled_trials" not in TrialLSTM(fit_durations(task, train), **TINY).training_params(source)
+
+
+def test_sampled_trials_change_a_top1_run_and_leave_a_simulated_noise_run_alone(nn_toy):
+    task, trials = nn_toy
+    train = trials[:8]
+    fitted = fit_durations(task, train)
+    source = recognizer(train, False)
+    plain = TrialLSTM(fitted, **TINY).fit(train, source=source)
+    sampled = TrialLSTM(fitted, **TINY, sampled_trials=4).fit(train, source=source)
+    assert not torch.equal(plain.model_.out.weight, sampled.model_.out.weight)
+    noise = TrialLSTM(fitted, **TINY).fit(train)
+    noise_sampled = TrialLSTM(fitted, **TINY, sampled_trials=4).fit(train)
+    assert torch.equal(noise.model_.out.weight, noise_sampled.model_.out.weight)
+
+
+@pytest.mark.parametrize("bad", [-1, 2.5])
+def test_a_bad_number_of_sampled_trials_is_one_clear_error(bad, nn_toy):
+    task, trials = nn_toy
+    with pytest.raises(DataError, match="trial-lstm: parameter 'sampled_trials' must be an integer >= 0"):
+        TrialLSTM(fit_durations(task, trials[:8]), sampled_trials=bad)

@@ -83,10 +83,12 @@ def synthetic_trials(profile: SyntheticProfile, n_trials: int, seed: int = 0) ->
     """``n_trials`` trials of the profile's task (renamed by :func:`synthetic_task`), reproducible from ``seed``."""
     task = synthetic_task(load_task(profile.task))
     rng = np.random.default_rng([seed, n_trials])
-    return [
-        make_trial(task, f"synthetic/{profile.task}/{i:03d}", _draw_actions(task, profile, rng), task.fps, subset=None)
-        for i in range(n_trials)
-    ]
+    return [draw_trial(task, profile, rng, f"synthetic/{profile.task}/{i:03d}") for i in range(n_trials)]
+
+
+def draw_trial(task: Task, profile: SyntheticProfile, rng: np.random.Generator, name: str) -> Trial:
+    """One trial of ``task`` drawn from ``profile`` (a profile of that task's steps), step labels aligned."""
+    return make_trial(task, name, _draw_actions(task, profile, rng), task.fps, subset=None)
 
 
 def synthetic_dataset(n_trials: int = 40, seed: int = 0, tasks: Sequence[str] | None = None) -> list[Trial]:

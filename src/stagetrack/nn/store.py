@@ -76,7 +76,7 @@ def load_or_fit(
 def model_file(tracker: Any, trials: Sequence[Trial], models_dir: str | Path, source: Any = None) -> tuple[Path, Any]:
     """Where ``tracker`` trained on ``trials`` under ``source`` is saved in ``models_dir``, and the source's input key."""
     fingerprints = [trial_fingerprint(t) for t in tracker.training_trials(trials)]
-    params = tracker.training_params()
+    params = tracker.training_params(source)
     input_key = type(tracker).input_key(source) if source is not None else None
     if input_key is not None:
         params = params | {"input": repr(input_key)}

@@ -44,23 +44,25 @@ class _RuleTracker(Tracker):
         """Check the observation, reduce it to an action index and count its run of equal frames.
 
         A soft observation counts as its most probable action. The common cases are checked
-        inline, for speed; anything else goes through the full check and comes back converted.
+        inline, for speed (a soft update is about a microsecond, so every attribute read counts);
+        anything else goes through the full check and comes back converted.
         """
         if type(observation) is int and 0 <= observation < self._n_actions:
             action = observation
         else:
-            action = NO_ACTION
             try:
-                if observation.shape == self._soft_shape:
-                    most_probable = observation.argmax()
-                    # argmax stops at the first NaN, so a NaN anywhere is the value found here.
-                    value = observation.item(most_probable)
-                    if value == value:
-                        action = int(most_probable)
-            except AttributeError:
-                pass
-            if action == NO_ACTION:
+                # argmax stops at the first NaN, so a NaN anywhere is the value found here.
+                valid = (
+                    observation.ndim == 1
+                    and len(observation) == self._n_actions
+                    and (value := observation.item(most_probable := observation.argmax())) == value
+                )
+            except (AttributeError, TypeError):
+                # Not an ndarray (a list; a tensor, whose item() takes no index): the full check says what it is.
+                valid = False
+            if not valid:
                 return self._observe(self._checked(observation))
+            action = int(most_probable)
         if action == self.last_action_:
             self.run_length_ = min(self.run_length_ + 1, CONFIRMING_FRAMES)
         else:

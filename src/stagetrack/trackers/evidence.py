@@ -105,6 +105,21 @@ class Evidence:
         actions = np.arange(self.emission.shape[1])
         return np.stack([self.step_likelihoods(actions, np.full(len(actions), repeat)) for repeat in (False, True)])
 
+    def sample(self, steps: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Hard observations of a trial whose per-frame steps are ``steps``, drawn from this model.
+
+        Every frame repeats the previous frame's observation with probability ``persistence``, else
+        its step emits afresh from its row of ``emission`` (the temper and the pooled top-1 evidence,
+        which shape the likelihood only, play no part).
+        """
+        rows = self.emission[np.asarray(steps)]
+        fresh = (rows.cumsum(axis=1) < rng.random((len(rows), 1))).sum(axis=1).clip(max=rows.shape[1] - 1)
+        emits = rng.random(len(rows)) >= self.persistence
+        emits[:1] = True
+        # A repeating frame shows what the last frame that emitted showed.
+        last_emitted = np.maximum.accumulate(np.where(emits, np.arange(len(rows)), 0))
+        return fresh[last_emitted]
+
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON values."""
         return {"emission": self.emission.tolist(), "prior": self.prior.tolist(),

@@ -83,9 +83,14 @@ class NeuralTracker(Tracker):
         names = [p for p in inspect.signature(type(self).__init__).parameters if p not in ("self", "fitted")]
         return {name: getattr(self, name) for name in names}
 
-    def training_params(self) -> dict[str, Any]:
-        """The parameters that the trained network depends on."""
-        return {k: v for k, v in self.get_params().items() if k not in self.inference_params}
+    def training_params(self, source: InputSource | None = None) -> dict[str, Any]:
+        """The parameters that the network trained under ``source`` depends on (its model's key)."""
+        unused = self.unused_params(source)
+        return {k: v for k, v in self.get_params().items() if k not in self.inference_params and k not in unused}
+
+    def unused_params(self, source: InputSource | None) -> frozenset[str]:
+        """Parameters that play no part in a training under ``source``, so not in its model's key: none."""
+        return frozenset()
 
     def inference_settings(self) -> dict[str, Any]:
         """The parameters that only change how the trained network is run."""

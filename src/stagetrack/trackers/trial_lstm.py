@@ -17,13 +17,16 @@ from typing import Any, Callable, ClassVar
 import numpy as np
 import torch
 
+from stagetrack.datasets.synthetic import calibrate, draw_trial
 from stagetrack.durations import FittedTask
+from stagetrack.errors import DataError
 from stagetrack.metrics import macro_f1
 from stagetrack.nn.networks import RecurrentNet
 from stagetrack.nn.sequences import block_frames, block_means, block_targets, frame_estimates, padded_batch
 from stagetrack.nn.training import Training, fit, masked_cross_entropy, new_network
 from stagetrack.observations import InputSource, RecognizerOutputs, SimulatedNoise, add_noise, simulated_input
 from stagetrack.trackers.base import Observation
+from stagetrack.trackers.evidence import fit_evidence
 from stagetrack.trackers.neural import PerTaskNetwork
 from stagetrack.trial import Trial
 
@@ -44,7 +47,10 @@ class TrialLSTM(PerTaskNetwork):
     ground-truth step) with noise at a level drawn uniformly from ``[0, noise_max]``, or, when the
     input source is a recognizer that has outputs for the trial, with probability
     ``recognizer_share`` the recognizer's own outputs of that trial (one-hot top-1 or its
-    probabilities, as the source gives them). The network is scored every ``eval_every`` epochs on
+    probabilities, as the source gives them). In a run on a recognizer's top-1 outputs,
+    ``sampled_trials`` more trials join every epoch, drawn afresh from a model of the training
+    trials (:meth:`_trial_sampler`): ten real trials of a recognizer's mistakes are few to learn
+    them from, and the model draws as many as wanted. The network is scored every ``eval_every`` epochs on
     the task's validation trials (macro F1 on the recognizer's outputs in a recognizer run, else on
     simulated input at the levels of :data:`VALIDATION_NOISE`); after ``max_epochs`` epochs the
     weights of the best evaluation are kept (early stopping). Without validation trials, the last.
@@ -71,6 +77,7 @@ class TrialLSTM(PerTaskNetwork):
         lr: float = 3e-3,
         eval_every: int = 5,
         random_state: int = 0,
+        sampled_trials: int = 0,
     ) -> None:
         super().__init__(fitted, hidden=hidden, layers=layers, fc=fc, random_state=random_state)
         self.rate_hz = rate_hz
@@ -80,6 +87,9 @@ class TrialLSTM(PerTaskNetwork):
         self.batch_size = batch_size
         self.lr = lr
         self.eval_every = eval_every
+        if not (isinstance(sampled_trials, int) and sampled_trials >= 0):
+            raise DataError(f"trial-lstm: parameter 'sampled_trials' must be an integer >= 0, got {sampled_trials!r}")
+        self.sampled_trials = sampled_trials
         self.block = block_frames(fitted.task.fps, rate_hz)
 
     @classmethod
@@ -87,28 +97,49 @@ class TrialLSTM(PerTaskNetwork):
         """None for simulated noise (one network for every level); the recognizer and its kind of output otherwise."""
         return None if isinstance(source, SimulatedNoise) else source.key
 
+    def unused_params(self, source: InputSource | None) -> frozenset[str]:
+        """``sampled_trials`` where no trial is sampled: at 0, and outside a run on a recognizer's top-1 outputs.
+
+        So it enters the key of a model only where it changed the training, and every network
+        trained without sampled trials keeps the key it had before the parameter existed.
+        """
+        sampling = self.sampled_trials > 0 and isinstance(source, RecognizerOutputs) and not source.soft
+        return frozenset() if sampling else frozenset({"sampled_trials"})
+
     # -- training -----------------------------------------------------------------------------------
 
     def _train(self, trials: list[Trial], validation: Sequence[Trial], source: InputSource | None) -> Training:
         recognizer = source if isinstance(source, RecognizerOutputs) else None
         identity = np.eye(self.n_inputs, dtype=np.float32)
         targets = [block_targets(t.steps, self.block) for t in trials]
-        recognized = {i: self._block_inputs(recognizer.observations(t)) for i, t in enumerate(trials)
+        recognized = {i: recognizer.observations(t) for i, t in enumerate(trials)
                       if recognizer is not None and recognizer.covers(t)}
+        sample = self._trial_sampler(trials, recognized)
+        n_sampled = self.sampled_trials if sample is not None else 0
+        recognized = {i: self._block_inputs(o) for i, o in recognized.items()}
+
+        def one_hot_blocks(actions: np.ndarray) -> np.ndarray:
+            return block_means(identity[actions], self.block)
 
         def batches(epoch: int):
             rng = np.random.default_rng([self.random_state, epoch])
-            order = rng.permutation(len(trials))
-            for chunk in np.array_split(order, -(-len(trials) // self.batch_size)):
-                inputs = []
+            n = len(trials) + n_sampled
+            order = rng.permutation(n)
+            for chunk in np.array_split(order, -(-n // self.batch_size)):
+                inputs, outputs = [], []
                 for i in chunk:
+                    if i >= len(trials):
+                        steps, actions = sample(rng)
+                        inputs.append(one_hot_blocks(actions))
+                        outputs.append(block_targets(steps, self.block))
+                        continue
                     if i in recognized and rng.random() < self.recognizer_share:
                         inputs.append(recognized[i])
                     else:
                         level = rng.uniform(0.0, self.noise_max)
-                        noisy = add_noise(trials[i].ideal_actions, self.n_inputs, level, rng)
-                        inputs.append(block_means(identity[noisy], self.block))
-                yield padded_batch(inputs, [targets[i] for i in chunk])
+                        inputs.append(one_hot_blocks(add_noise(trials[i].ideal_actions, self.n_inputs, level, rng)))
+                    outputs.append(targets[i])
+                yield padded_batch(inputs, outputs)
 
         net = new_network(
             self.n_inputs, self.n_outputs, hidden=self.hidden, layers=self.layers, fc=self.fc, seed=self.random_state
@@ -118,6 +149,28 @@ class TrialLSTM(PerTaskNetwork):
             clip=1.0, anneal=True, validate=self._scorer(validation, source) if validation else None,
             eval_every=self.eval_every,
         )
+
+    def _trial_sampler(
+        self, trials: list[Trial], recognized: dict[int, np.ndarray]
+    ) -> Callable[[np.random.Generator], tuple[np.ndarray, np.ndarray]] | None:
+        """Draws of a trial's steps and the recognizer's top-1 outputs from a model of the training trials; None if none apply.
+
+        Only in a run on a recognizer's top-1 outputs (``sampled_trials`` > 0): the steps of a trial
+        drawn from a profile calibrated on the training trials (durations, skips, pauses), the
+        observations from the recognizer's confusions and persistence counted on its outputs of
+        those trials (the evidence model of ``hsmm``). That model generates actions, not
+        probability vectors, so a run on probability vectors draws none.
+        """
+        if not self.sampled_trials or not recognized or next(iter(recognized.values())).ndim != 1:
+            return None
+        profile = calibrate(self.task, trials)
+        evidence = fit_evidence(self.task, [trials[i] for i in recognized], list(recognized.values()))
+
+        def sample(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+            steps = draw_trial(self.task, profile, rng, "sampled").steps
+            return steps, evidence.sample(steps, rng)
+
+        return sample
 
     def _block_inputs(self, observations: np.ndarray) -> np.ndarray:
         """The block means of a whole trial's observations (action indices or probability vectors)."""
