@@ -103,23 +103,22 @@ class TrialLSTM(PerTaskNetwork):
         So it enters the key of a model only where it changed the training, and every network
         trained without sampled trials keeps the key it had before the parameter existed.
         """
-        sampling = self.sampled_trials > 0 and isinstance(source, RecognizerOutputs) and not source.soft
-        return frozenset() if sampling else frozenset({"sampled_trials"})
+        return frozenset() if self._samples_trials(source) else frozenset({"sampled_trials"})
+
+    def _samples_trials(self, source: InputSource | None) -> bool:
+        """Whether a training under ``source`` adds sampled trials: a run on a recognizer's top-1 outputs, ``sampled_trials`` > 0."""
+        return self.sampled_trials > 0 and isinstance(source, RecognizerOutputs) and not source.soft
 
     # -- training -----------------------------------------------------------------------------------
 
     def _train(self, trials: list[Trial], validation: Sequence[Trial], source: InputSource | None) -> Training:
         recognizer = source if isinstance(source, RecognizerOutputs) else None
-        identity = np.eye(self.n_inputs, dtype=np.float32)
         targets = [block_targets(t.steps, self.block) for t in trials]
-        recognized = {i: recognizer.observations(t) for i, t in enumerate(trials)
+        outputs_of = {i: recognizer.observations(t) for i, t in enumerate(trials)
                       if recognizer is not None and recognizer.covers(t)}
-        sample = self._trial_sampler(trials, recognized)
+        recognized = {i: self._block_inputs(o) for i, o in outputs_of.items()}
+        sample = self._trial_sampler(trials, outputs_of) if self._samples_trials(source) and outputs_of else None
         n_sampled = self.sampled_trials if sample is not None else 0
-        recognized = {i: self._block_inputs(o) for i, o in recognized.items()}
-
-        def one_hot_blocks(actions: np.ndarray) -> np.ndarray:
-            return block_means(identity[actions], self.block)
 
         def batches(epoch: int):
             rng = np.random.default_rng([self.random_state, epoch])
@@ -130,14 +129,14 @@ class TrialLSTM(PerTaskNetwork):
                 for i in chunk:
                     if i >= len(trials):
                         steps, actions = sample(rng)
-                        inputs.append(one_hot_blocks(actions))
+                        inputs.append(self._block_inputs(actions))
                         outputs.append(block_targets(steps, self.block))
                         continue
                     if i in recognized and rng.random() < self.recognizer_share:
                         inputs.append(recognized[i])
                     else:
                         level = rng.uniform(0.0, self.noise_max)
-                        inputs.append(one_hot_blocks(add_noise(trials[i].ideal_actions, self.n_inputs, level, rng)))
+                        inputs.append(self._block_inputs(add_noise(trials[i].ideal_actions, self.n_inputs, level, rng)))
                     outputs.append(targets[i])
                 yield padded_batch(inputs, outputs)
 
@@ -151,20 +150,19 @@ class TrialLSTM(PerTaskNetwork):
         )
 
     def _trial_sampler(
-        self, trials: list[Trial], recognized: dict[int, np.ndarray]
-    ) -> Callable[[np.random.Generator], tuple[np.ndarray, np.ndarray]] | None:
-        """Draws of a trial's steps and the recognizer's top-1 outputs from a model of the training trials; None if none apply.
+        self, trials: list[Trial], outputs_of: dict[int, np.ndarray]
+    ) -> Callable[[np.random.Generator], tuple[np.ndarray, np.ndarray]]:
+        """Draws of a trial's steps and the recognizer's top-1 outputs from a model of the training trials.
 
-        Only in a run on a recognizer's top-1 outputs (``sampled_trials`` > 0): the steps of a trial
-        drawn from a profile calibrated on the training trials (durations, skips, pauses), the
-        observations from the recognizer's confusions and persistence counted on its outputs of
-        those trials (the evidence model of ``hsmm``). That model generates actions, not
-        probability vectors, so a run on probability vectors draws none.
+        For a run on a recognizer's top-1 outputs (:meth:`_samples_trials`); ``outputs_of[i]`` are
+        its outputs of training trial i. The steps of a trial are drawn from a profile calibrated on
+        the training trials (durations, skips, pauses), the observations from the recognizer's
+        confusions and persistence counted on its outputs of those trials (the evidence model of
+        ``hsmm``). That model generates actions, not probability vectors, so a run on probability
+        vectors draws none.
         """
-        if not self.sampled_trials or not recognized or next(iter(recognized.values())).ndim != 1:
-            return None
         profile = calibrate(self.task, trials)
-        evidence = fit_evidence(self.task, [trials[i] for i in recognized], list(recognized.values()))
+        evidence = fit_evidence(self.task, [trials[i] for i in outputs_of], list(outputs_of.values()))
 
         def sample(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
             steps = draw_trial(self.task, profile, rng, "sampled").steps
