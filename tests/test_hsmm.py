@@ -13,7 +13,7 @@ from stagetrack.errors import DataError
 from stagetrack.observations import RecognizerOutputs, SimulatedNoise, add_noise
 from stagetrack.task import Task
 from stagetrack.trackers import make_tracker
-from stagetrack.trackers.evidence import Evidence, fit_evidence
+from stagetrack.trackers.evidence import Evidence, VectorBank, fit_evidence
 from stagetrack.trackers.hsmm import HSMM, OVERTIME_SCALE, RECOGNIZER_SHORT_STEP_BIAS, StreamBank
 from stagetrack.trackers.phase_chain import MAX_SKIPS
 from stagetrack.trial import make_trial
@@ -311,6 +311,30 @@ def test_observations_sampled_from_the_evidence_follow_its_rows_and_persistence(
     changes = np.mean(sticky[1:] != sticky[:-1])
     assert 0.1 * 0.15 < changes < 0.1 * 0.45
     assert np.mean(sticky[steps == 1] == 2) == pytest.approx(0.8, abs=0.03)
+
+
+def test_a_vector_bank_shows_drawn_runs_as_stretches_of_the_recognizers_own_vectors():
+    # One trial of labelled actions 1 1 1 1 2 2 2 2; the recognizer puts action 1 first on frames 0-2
+    # and action 2 on frames 3-7 (frame 3, labelled 1, is a confusion).
+    trial = make_trial(TINY, "real", np.repeat([1, 2], 4), TINY.fps)
+    vectors = np.array([[0.1, 0.8, 0.1], [0.1, 0.7, 0.2], [0.2, 0.6, 0.2], [0.1, 0.4, 0.5],
+                        [0.0, 0.1, 0.9], [0.1, 0.2, 0.7], [0.0, 0.3, 0.7], [0.1, 0.1, 0.8]])
+    bank = VectorBank.of([trial], [vectors])
+    rng = np.random.default_rng(0)
+    drawn = np.array([1] * 7 + [2] * 3 + [0] * 2)
+    labelled = np.array([1] * 7 + [1] * 3 + [0] * 2)
+    dressed = bank.dress(drawn, labelled, rng)
+    # Which real frame each row shows (the bank keeps float32, as the networks read it).
+    real = vectors.astype(np.float32)
+    rows = [int(np.flatnonzero((real == row).all(axis=1))[0]) if (real == row).all(axis=1).any() else -1
+            for row in dressed]
+    # Action 1 under label 1: stretches of the real run 0-2, each from a random frame to its end.
+    assert all(0 <= r <= 2 for r in rows[:7])
+    assert all(b == a + 1 for a, b in zip(rows[:6], rows[1:7]) if a != 2)
+    # Action 2 under label 1: the one frame so labelled, frame 3, then on through its real run.
+    assert rows[7] == 3 and all(3 <= r <= 7 for r in rows[7:10])
+    # Action 0 never came first on the real trial: one-hot.
+    np.testing.assert_array_equal(dressed[10:], [[1, 0, 0], [1, 0, 0]])
 
 
 @pytest.mark.parametrize("soft", [False, True], ids=["top1", "probabilities"])

@@ -99,24 +99,25 @@ def test_recognizer_outputs_change_the_training(nn_toy):
     assert not torch.equal(plain.model_.out.weight, har.model_.out.weight)
 
 
-@pytest.mark.parametrize(("soft", "sampled"), [(False, True), (True, False)], ids=["top1", "probabilities"])
-def test_sampled_trials_are_added_to_every_epoch_of_a_top1_recognizer_run_only(soft, sampled, nn_toy):
+@pytest.mark.parametrize("soft", [False, True], ids=["top1", "probabilities"])
+def test_sampled_trials_are_added_to_every_epoch_of_a_recognizer_run_only(soft, nn_toy):
     task, trials = nn_toy
     train = trials[:8]
     source = recognizer(train, soft)
     tracker = TrialLSTM(fit_durations(task, train), **TINY, sampled_trials=4).fit(train, source=source)
     # 8 trials a batch of 4 are 2 optimiser steps per epoch; 4 sampled trials add one more.
-    assert tracker.steps_ == 6 * (3 if sampled else 2)
-    assert ("sampled_trials" in tracker.training_params(source)) is sampled
+    assert tracker.steps_ == 6 * 3
+    assert "sampled_trials" in tracker.training_params(source)
     assert "sampled_trials" not in tracker.training_params(SimulatedNoise(0.3, 0))
     assert "sampled_trials" not in TrialLSTM(fit_durations(task, train), **TINY).training_params(source)
 
 
-def test_sampled_trials_change_a_top1_run_and_leave_a_simulated_noise_run_alone(nn_toy):
+@pytest.mark.parametrize("soft", [False, True], ids=["top1", "probabilities"])
+def test_sampled_trials_change_a_recognizer_run_and_leave_a_simulated_noise_run_alone(soft, nn_toy):
     task, trials = nn_toy
     train = trials[:8]
     fitted = fit_durations(task, train)
-    source = recognizer(train, False)
+    source = recognizer(train, soft)
     plain = TrialLSTM(fitted, **TINY).fit(train, source=source)
     sampled = TrialLSTM(fitted, **TINY, sampled_trials=4).fit(train, source=source)
     assert not torch.equal(plain.model_.out.weight, sampled.model_.out.weight)

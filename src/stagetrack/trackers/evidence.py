@@ -38,6 +38,10 @@ development folds the pool at 0.5 scored above either alone with every recognize
 
 **Temper.** The likelihood may be raised to a power ``temper`` (1 unless set): a flatter
 evidence for a recognizer whose errors the persistence model does not capture.
+
+**Drawing.** The model also generates: :meth:`Evidence.sample` draws a trial's hard observations
+given its steps, and :class:`VectorBank` shows drawn actions as a recognizer's own probability
+vectors (the sampled trials of ``trial-lstm``).
 """
 
 from __future__ import annotations
@@ -217,3 +221,63 @@ def _smoothed(task: Task, counts: np.ndarray, per_step: bool) -> np.ndarray:
     if not per_step:
         return pooled
     return (counts + TIE_FRAMES * pooled) / (counts.sum(axis=1, keepdims=True) + TIE_FRAMES)
+
+
+@dataclass(frozen=True)
+class VectorBank:
+    """A recognizer's real probability vectors, to show drawn top-1 outputs as that recognizer would.
+
+    :meth:`Evidence.sample` draws the most probable action of every frame; a tracker fed vectors
+    needs the vectors too. A drawn run of action c, begun where the labelled action is a, is
+    shown as a stretch of the recognizer's own consecutive vectors on the training trials: from a
+    random frame labelled a whose most probable action is c (any frame whose most probable action
+    is c where none is labelled a), for as long as the real frames keep c, then from another such
+    frame. So the vectors keep the recognizer's confidence and how it drifts within a run. A
+    class the recognizer never put first on the training trials is shown one-hot.
+    """
+
+    vectors: np.ndarray
+    #: Per frame: the end (exclusive) of the real run of its most probable action that holds it.
+    run_ends: np.ndarray
+    #: Frames per ``(labelled action, most probable action)`` and per most probable action alone.
+    by_pair: dict[tuple[int, int], np.ndarray]
+    by_top: dict[int, np.ndarray]
+
+    @classmethod
+    def of(cls, trials: Sequence[Trial], vectors: list[np.ndarray]) -> VectorBank:
+        """The bank of the recognizer's vectors ``vectors[i]`` of training trial ``trials[i]``."""
+        frames = np.concatenate(vectors).astype(np.float32)
+        top = frames.argmax(axis=1)
+        labelled = np.concatenate([t.actions for t in trials])
+        trial_starts = np.zeros(len(frames), dtype=bool)
+        trial_starts[np.cumsum([0, *map(len, vectors)])[:-1]] = True
+        starts = trial_starts | np.r_[True, top[1:] != top[:-1]]
+        boundaries = np.r_[np.flatnonzero(starts), len(frames)]
+        run_ends = boundaries[1:][np.cumsum(starts) - 1]
+        by_top = {key[0]: indices for key, indices in _frames_by(top[:, None]).items()}
+        return cls(frames, run_ends, _frames_by(np.column_stack([labelled, top])), by_top)
+
+    def dress(self, drawn: np.ndarray, labelled: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """``(frames, K)`` vectors for a trial's drawn most probable actions ``drawn`` and labelled actions ``labelled``."""
+        out = np.empty((len(drawn), self.vectors.shape[1]), dtype=np.float32)
+        edges = np.r_[np.flatnonzero(np.r_[True, drawn[1:] != drawn[:-1]]), len(drawn)]
+        for start, end in zip(edges[:-1], edges[1:]):
+            action = int(drawn[start])
+            pool = self.by_pair.get((int(labelled[start]), action), self.by_top.get(action))
+            if pool is None:
+                out[start:end] = np.eye(out.shape[1], dtype=np.float32)[action]
+                continue
+            while start < end:
+                frame = int(rng.choice(pool))
+                length = min(end - start, int(self.run_ends[frame]) - frame)
+                out[start:start + length] = self.vectors[frame:frame + length]
+                start += length
+        return out
+
+
+def _frames_by(keys: np.ndarray) -> dict[tuple[int, ...], np.ndarray]:
+    """The frame indices of every distinct row of ``keys``."""
+    distinct, which = np.unique(keys, axis=0, return_inverse=True)
+    order = np.argsort(which.ravel(), kind="stable")
+    groups = np.split(order, np.cumsum(np.bincount(which.ravel()))[:-1])
+    return {tuple(int(v) for v in row): group for row, group in zip(distinct, groups)}

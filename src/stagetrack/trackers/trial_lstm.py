@@ -26,7 +26,7 @@ from stagetrack.nn.sequences import block_frames, block_means, block_targets, fr
 from stagetrack.nn.training import Training, fit, masked_cross_entropy, new_network
 from stagetrack.observations import InputSource, RecognizerOutputs, SimulatedNoise, add_noise, simulated_input
 from stagetrack.trackers.base import Observation
-from stagetrack.trackers.evidence import fit_evidence
+from stagetrack.trackers.evidence import VectorBank, fit_evidence, top_actions
 from stagetrack.trackers.neural import PerTaskNetwork
 from stagetrack.trial import Trial
 
@@ -47,7 +47,7 @@ class TrialLSTM(PerTaskNetwork):
     ground-truth step) with noise at a level drawn uniformly from ``[0, noise_max]``, or, when the
     input source is a recognizer that has outputs for the trial, with probability
     ``recognizer_share`` the recognizer's own outputs of that trial (one-hot top-1 or its
-    probabilities, as the source gives them). In a run on a recognizer's top-1 outputs,
+    probabilities, as the source gives them). In a run on a recognizer's outputs,
     ``sampled_trials`` more trials join every epoch, drawn afresh from a model of the training
     trials (:meth:`_trial_sampler`): ten real trials of a recognizer's mistakes are few to learn
     them from, and the model draws as many as wanted. The network is scored every ``eval_every`` epochs on
@@ -98,7 +98,7 @@ class TrialLSTM(PerTaskNetwork):
         return None if isinstance(source, SimulatedNoise) else source.key
 
     def unused_params(self, source: InputSource | None) -> frozenset[str]:
-        """``sampled_trials`` where no trial is sampled: at 0, and outside a run on a recognizer's top-1 outputs.
+        """``sampled_trials`` where no trial is sampled: at 0, and outside a run on a recognizer's outputs.
 
         So it enters the key of a model only where it changed the training, and every network
         trained without sampled trials keeps the key it had before the parameter existed.
@@ -106,8 +106,8 @@ class TrialLSTM(PerTaskNetwork):
         return frozenset() if self._samples_trials(source) else frozenset({"sampled_trials"})
 
     def _samples_trials(self, source: InputSource | None) -> bool:
-        """Whether a training under ``source`` adds sampled trials: a run on a recognizer's top-1 outputs, ``sampled_trials`` > 0."""
-        return self.sampled_trials > 0 and isinstance(source, RecognizerOutputs) and not source.soft
+        """Whether a training under ``source`` adds sampled trials: a run on a recognizer's outputs, ``sampled_trials`` > 0."""
+        return self.sampled_trials > 0 and isinstance(source, RecognizerOutputs)
 
     # -- training -----------------------------------------------------------------------------------
 
@@ -152,21 +152,25 @@ class TrialLSTM(PerTaskNetwork):
     def _trial_sampler(
         self, trials: list[Trial], outputs_of: dict[int, np.ndarray]
     ) -> Callable[[np.random.Generator], tuple[np.ndarray, np.ndarray]]:
-        """Draws of a trial's steps and the recognizer's top-1 outputs from a model of the training trials.
+        """Draws of a trial's steps and the recognizer's outputs from a model of the training trials.
 
-        For a run on a recognizer's top-1 outputs (:meth:`_samples_trials`); ``outputs_of[i]`` are
-        its outputs of training trial i. The steps of a trial are drawn from a profile calibrated on
-        the training trials (durations, skips, pauses), the observations from the recognizer's
-        confusions and persistence counted on its outputs of those trials (the evidence model of
-        ``hsmm``). That model generates actions, not probability vectors, so a run on probability
-        vectors draws none.
+        For a run on a recognizer's outputs (:meth:`_samples_trials`); ``outputs_of[i]`` are its
+        outputs of training trial i. The steps of a trial are drawn from a profile calibrated on
+        the training trials (durations, skips, pauses), its most probable actions from the
+        recognizer's confusions and persistence counted on its outputs of those trials (the
+        evidence model of ``hsmm``), and, in a run on probability vectors, the vectors from the
+        recognizer's own (:class:`~stagetrack.trackers.evidence.VectorBank`).
         """
+        covered = [trials[i] for i in outputs_of]
+        outputs = list(outputs_of.values())
         profile = calibrate(self.task, trials)
-        evidence = fit_evidence(self.task, [trials[i] for i in outputs_of], list(outputs_of.values()))
+        evidence = fit_evidence(self.task, covered, [top_actions(o) for o in outputs])
+        bank = VectorBank.of(covered, outputs) if outputs[0].ndim == 2 else None
 
         def sample(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-            steps = draw_trial(self.task, profile, rng, "sampled").steps
-            return steps, evidence.sample(steps, rng)
+            trial = draw_trial(self.task, profile, rng, "sampled")
+            drawn = evidence.sample(trial.steps, rng)
+            return trial.steps, drawn if bank is None else bank.dress(drawn, trial.actions, rng)
 
         return sample
 
