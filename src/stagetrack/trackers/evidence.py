@@ -239,8 +239,8 @@ class VectorBank:
     vectors: np.ndarray
     #: Per frame: the end (exclusive) of the real run of its most probable action that holds it.
     run_ends: np.ndarray
-    #: Frames per ``(labelled action, most probable action)`` and per most probable action alone.
-    by_pair: dict[tuple[int, int], np.ndarray]
+    #: Frames per ``labelled action * K + most probable action``, and per most probable action alone.
+    by_pair: dict[int, np.ndarray]
     by_top: dict[int, np.ndarray]
 
     @classmethod
@@ -249,23 +249,21 @@ class VectorBank:
         frames = np.concatenate(vectors).astype(np.float32)
         top = frames.argmax(axis=1)
         labelled = np.concatenate([t.actions for t in trials])
-        trial_starts = np.zeros(len(frames), dtype=bool)
-        trial_starts[np.cumsum([0, *map(len, vectors)])[:-1]] = True
-        starts = trial_starts | np.r_[True, top[1:] != top[:-1]]
+        starts = ~np.concatenate([repeated(v) for v in vectors])
         boundaries = np.r_[np.flatnonzero(starts), len(frames)]
         run_ends = boundaries[1:][np.cumsum(starts) - 1]
-        by_top = {key[0]: indices for key, indices in _frames_by(top[:, None]).items()}
-        return cls(frames, run_ends, _frames_by(np.column_stack([labelled, top])), by_top)
+        return cls(frames, run_ends, _frames_by(labelled * frames.shape[1] + top), _frames_by(top))
 
     def dress(self, drawn: np.ndarray, labelled: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """``(frames, K)`` vectors for a trial's drawn most probable actions ``drawn`` and labelled actions ``labelled``."""
-        out = np.empty((len(drawn), self.vectors.shape[1]), dtype=np.float32)
-        edges = np.r_[np.flatnonzero(np.r_[True, drawn[1:] != drawn[:-1]]), len(drawn)]
+        n_actions = self.vectors.shape[1]
+        out = np.empty((len(drawn), n_actions), dtype=np.float32)
+        edges = np.r_[np.flatnonzero(~repeated(drawn)), len(drawn)]
         for start, end in zip(edges[:-1], edges[1:]):
             action = int(drawn[start])
-            pool = self.by_pair.get((int(labelled[start]), action), self.by_top.get(action))
+            pool = self.by_pair.get(int(labelled[start]) * n_actions + action, self.by_top.get(action))
             if pool is None:
-                out[start:end] = np.eye(out.shape[1], dtype=np.float32)[action]
+                out[start:end] = np.eye(n_actions, dtype=np.float32)[action]
                 continue
             while start < end:
                 frame = int(rng.choice(pool))
@@ -275,9 +273,8 @@ class VectorBank:
         return out
 
 
-def _frames_by(keys: np.ndarray) -> dict[tuple[int, ...], np.ndarray]:
-    """The frame indices of every distinct row of ``keys``."""
-    distinct, which = np.unique(keys, axis=0, return_inverse=True)
-    order = np.argsort(which.ravel(), kind="stable")
-    groups = np.split(order, np.cumsum(np.bincount(which.ravel()))[:-1])
-    return {tuple(int(v) for v in row): group for row, group in zip(distinct, groups)}
+def _frames_by(keys: np.ndarray) -> dict[int, np.ndarray]:
+    """The frame indices of every distinct value of ``keys``, in frame order."""
+    distinct, which = np.unique(keys, return_inverse=True)
+    groups = np.split(np.argsort(which, kind="stable"), np.cumsum(np.bincount(which))[:-1])
+    return dict(zip(distinct.tolist(), groups))
