@@ -2,12 +2,16 @@
 
     python benchmarks/nn_training.py [--data ../shared/data | --synthetic] [--seed 0]
                                      [--methods task-lstm,action-lstm,trial-lstm]
+                                     [--predictions NAME [--soft]]
                                      [--stream-frames 20000] [--window-frames 2000] [--out DIR]
 
 Fits every method for every task on the training part of a seeded 70:10:20 split (``--data``: the
 real trials of a data folder; ``--synthetic``: the built-in synthetic default that ``stagetrack
 reproduce`` uses, 40 trials per task, labelled synthetic), as a noise benchmark does: the training
-trials of every task, the task's validation trials, simulated input. Reports per network the
+trials of every task, the task's validation trials, simulated input; with ``--predictions NAME``
+(``--soft``: its probability vectors) as a recognizer run fits them instead, on that recognizer's
+outputs of the data folder (``trial-lstm`` then also draws its sampled trials; a task without the
+recognizer's outputs trains as in a noise run). Reports per network the
 training trials, epochs, optimiser steps, the epoch kept by early stopping and the seconds on one
 thread. ``action-lstm`` is one network for all tasks: trained once, then reused. Then times online
 inference per stream on the test trials (input: their ideal actions with 20 % noise), one frame at
@@ -27,10 +31,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stagetrack.datasets import load_dataset
+from stagetrack.datasets import open_data
 from stagetrack.datasets.synthetic import synthetic_dataset
 from stagetrack.durations import fit_durations
-from stagetrack.observations import SimulatedNoise, simulated_input
+from stagetrack.observations import InputSource, SimulatedNoise, simulated_input
 from stagetrack.run_folder import script_command, write_measurements
 from stagetrack.splits import Split, split_tasks
 from stagetrack.trackers import make_tracker
@@ -50,28 +54,37 @@ def main() -> None:
     parser.add_argument("--synthetic", action="store_true", help="the synthetic default (40 trials per task)")
     parser.add_argument("--seed", type=int, default=0, help="split seed")
     parser.add_argument("--methods", default=",".join(METHODS))
+    parser.add_argument("--predictions", metavar="NAME", help="train on this recognizer's outputs, as a recognizer run does")
+    parser.add_argument("--soft", action="store_true", help="with --predictions: its probability vectors")
     parser.add_argument("--stream-frames", type=int, default=20_000, help="frames timed per task, stream mode")
     parser.add_argument("--window-frames", type=int, default=2_000, help="frames timed per task, window mode (0: skip)")
     parser.add_argument("--out", type=Path, help="folder to write the run folders training/ and inference/ to")
     args = parser.parse_args()
 
-    trials = synthetic_dataset() if args.synthetic else load_dataset(args.data)
+    if args.predictions and args.synthetic:
+        parser.error("--predictions reads a data folder's recognizer outputs; it does not go with --synthetic")
+    folder = None if args.synthetic else open_data(args.data)
+    trials = synthetic_dataset() if folder is None else folder.trials()
+    source = (folder.recognizer(args.predictions, trials, soft=args.soft) if args.predictions
+              else SimulatedNoise(0.0, 0))
     splits = split_tasks(trials, "random", args.seed)
     command = script_command(__file__, sys.argv[1:])
     data = "synthetic default (40 synthetic trials per task)" if args.synthetic else str(args.data)
     print(f"command: {command}")
     print(f"data: {data}")
+    print(f"training input: {training_input(args.predictions, args.soft)}")
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads available; training runs on one")
     sizes = {name: {"train": len(s.train), "validation": len(s.validation), "test": len(s.test)}
              for name, s in splits.items()}
     print(", ".join(f"{name}: {n['train']} train / {n['validation']} val / {n['test']} test"
                     for name, n in sizes.items()), "\n")
-    trackers, training = train_and_report(splits, args.methods.split(","))
+    trackers, training = train_and_report(splits, args.methods.split(","), source)
     torch.set_num_threads(1)
     inference = time_and_report(trackers, splits, {"stream": args.stream_frames, "window": args.window_frames})
     if args.out is not None:
         notes = ["synthetic trials (the built-in synthetic default)"] if args.synthetic else []
-        meta = {"data": data, "split_seed": args.seed, "split_sizes": sizes, "threads": 1}
+        meta = {"data": data, "split_seed": args.seed, "split_sizes": sizes, "threads": 1,
+                "training_input": training_input(args.predictions, args.soft)}
         write_measurements(args.out / "training", training, command, notes, **meta)
         write_measurements(args.out / "inference", inference, command, [
             *notes, f"input: the test trials' ideal actions with {NOISE:g} simulated noise; test frame accuracy "
@@ -79,10 +92,17 @@ def main() -> None:
         ], noise=NOISE, stream_frames=args.stream_frames, window_frames=args.window_frames, **meta)
 
 
+def training_input(predictions: str | None, soft: bool) -> str:
+    """What the networks train on, in words, for the printout and the run folder."""
+    if predictions is None:
+        return "simulated noise (as a noise run)"
+    return f"the {'probability vectors' if soft else 'top-1 outputs'} of recognizer {predictions} (as a recognizer run)"
+
+
 def train_and_report(
-    splits: dict[str, Split], methods: list[str]
+    splits: dict[str, Split], methods: list[str], source: InputSource
 ) -> tuple[dict[tuple[str, str], NeuralTracker], list[dict]]:
-    """Every method fitted for every task as a noise benchmark fits it, and the table of budgets and times printed.
+    """Every method fitted for every task as a benchmark with input ``source`` fits it, and the table of budgets and times printed.
 
     Returns the fitted trackers and the table's rows.
     """
@@ -96,7 +116,7 @@ def train_and_report(
         for i, (name, split) in enumerate(splits.items()):
             tracker = make_tracker(method, fit_durations(split.train[0].task, split.train))
             start = time.perf_counter()
-            trackers[method, name] = tracker.fit(train, split.validation, SimulatedNoise(0.0, 0))
+            trackers[method, name] = tracker.fit(train, split.validation, source)
             seconds = time.perf_counter() - start
             totals[method] = totals.get(method, 0.0) + seconds
             reused = method == "action-lstm" and i > 0

@@ -109,7 +109,16 @@ def test_sampled_trials_are_added_to_every_epoch_of_a_recognizer_run_only(soft, 
     assert tracker.steps_ == 6 * 3
     assert "sampled_trials" in tracker.training_params(source)
     assert "sampled_trials" not in tracker.training_params(SimulatedNoise(0.3, 0))
-    assert "sampled_trials" not in TrialLSTM(fit_durations(task, train), **TINY).training_params(source)
+    assert "sampled_trials" not in TrialLSTM(fit_durations(task, train), **TINY, sampled_trials=0).training_params(source)
+
+
+def test_a_recognizer_run_adds_ten_sampled_trials_by_default_and_a_noise_run_none(nn_toy):
+    task, trials = nn_toy
+    train = trials[:8]
+    fitted = fit_durations(task, train)
+    # 8 real and 10 sampled trials, a batch of 4: 5 optimiser steps per epoch; without them 2.
+    assert TrialLSTM(fitted, **TINY).fit(train, source=recognizer(train, False)).steps_ == 6 * 5
+    assert TrialLSTM(fitted, **TINY).fit(train).steps_ == 6 * 2
 
 
 @pytest.mark.parametrize("soft", [False, True], ids=["top1", "probabilities"])
@@ -118,7 +127,7 @@ def test_sampled_trials_change_a_recognizer_run_and_leave_a_simulated_noise_run_
     train = trials[:8]
     fitted = fit_durations(task, train)
     source = recognizer(train, soft)
-    plain = TrialLSTM(fitted, **TINY).fit(train, source=source)
+    plain = TrialLSTM(fitted, **TINY, sampled_trials=0).fit(train, source=source)
     sampled = TrialLSTM(fitted, **TINY, sampled_trials=4).fit(train, source=source)
     assert not torch.equal(plain.model_.out.weight, sampled.model_.out.weight)
     noise = TrialLSTM(fitted, **TINY).fit(train)

@@ -54,7 +54,8 @@ class TrialLSTM(PerTaskNetwork):
     the task's validation trials (macro F1 on the recognizer's outputs in a recognizer run, else on
     simulated input at the levels of :data:`VALIDATION_NOISE`); after ``max_epochs`` epochs the
     weights of the best evaluation are kept (early stopping). Without validation trials, the last.
-    The defaults were chosen on validation trials (README, "Learned trackers").
+    The defaults were chosen on validation trials, ``sampled_trials`` on held-out development
+    folds of the trials in no test set (README, "Learned trackers").
 
     :meth:`input_key`: one network serves every noise level; a recognizer run trains one network
     per recognizer and kind of output (top-1 or probabilities).
@@ -77,7 +78,7 @@ class TrialLSTM(PerTaskNetwork):
         lr: float = 3e-3,
         eval_every: int = 5,
         random_state: int = 0,
-        sampled_trials: int = 0,
+        sampled_trials: int = 10,
     ) -> None:
         super().__init__(fitted, hidden=hidden, layers=layers, fc=fc, random_state=random_state)
         self.rate_hz = rate_hz
