@@ -63,6 +63,8 @@ def main() -> None:
 
     if args.predictions and args.synthetic:
         parser.error("--predictions reads a data folder's recognizer outputs; it does not go with --synthetic")
+    if args.soft and not args.predictions:
+        parser.error("--soft says how to read a recognizer's outputs; give the recognizer with --predictions NAME")
     folder = None if args.synthetic else open_data(args.data)
     trials = synthetic_dataset() if folder is None else folder.trials()
     source = (folder.recognizer(args.predictions, trials, soft=args.soft) if args.predictions
