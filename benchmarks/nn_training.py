@@ -72,9 +72,10 @@ def main() -> None:
     splits = split_tasks(trials, "random", args.seed)
     command = script_command(__file__, sys.argv[1:])
     data = "synthetic default (40 synthetic trials per task)" if args.synthetic else str(args.data)
+    trained_on = training_input(args.predictions, args.soft)
     print(f"command: {command}")
     print(f"data: {data}")
-    print(f"training input: {training_input(args.predictions, args.soft)}")
+    print(f"training input: {trained_on}")
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads available; training runs on one")
     sizes = {name: {"train": len(s.train), "validation": len(s.validation), "test": len(s.test)}
              for name, s in splits.items()}
@@ -86,7 +87,7 @@ def main() -> None:
     if args.out is not None:
         notes = ["synthetic trials (the built-in synthetic default)"] if args.synthetic else []
         meta = {"data": data, "split_seed": args.seed, "split_sizes": sizes, "threads": 1,
-                "training_input": training_input(args.predictions, args.soft)}
+                "training_input": trained_on}
         write_measurements(args.out / "training", training, command, notes, **meta)
         write_measurements(args.out / "inference", inference, command, [
             *notes, f"input: the test trials' ideal actions with {NOISE:g} simulated noise; test frame accuracy "
