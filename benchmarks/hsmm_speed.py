@@ -73,6 +73,7 @@ def bank_input(observations: np.ndarray, n_streams: int, n_frames: int, rng: np.
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """The command-line options (``argv`` as ``sys.argv[1:]``)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="ha4m_gear_train", choices=sorted(builtin_profiles()), help="built-in task")
     parser.add_argument("--frames", type=int, default=100_000, help="frames of input for one stream")

@@ -172,6 +172,7 @@ def timed(tracker: Tracker, inputs: dict[str, list], repeats: int) -> list[dict]
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """The command-line options (``argv`` as ``sys.argv[1:]``)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--methods", nargs="+", default=list(TRACKERS), choices=list(TRACKERS), metavar="METHOD")
     parser.add_argument("--frames", type=int, default=100_000, help="frames of input per run (default 100000)")

@@ -52,18 +52,22 @@ def create_app(service, stopping: threading.Event):
 
     @app.get("/", include_in_schema=False)
     def page() -> FileResponse:
+        """The dashboard page."""
         return FileResponse(str(STATIC / "index.html"))
 
     @app.get("/api/stations")
     def stations() -> list[dict[str, Any]]:
+        """What the page needs of every station: its task's steps and its tracker."""
         return [station_info(s) for s in service.stations.values()]
 
     @app.get("/api/states")
     def states() -> dict[str, dict[str, Any]]:
+        """Every station's current state, by station name."""
         return {name: station_view(s) for name, s in service.stations.items()}
 
     @app.get("/events")
     async def events(request: Request) -> StreamingResponse:
+        """Server-sent events: a station's state whenever it changes."""
         return StreamingResponse(_changes(service, request, stopping), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-cache"})
 
