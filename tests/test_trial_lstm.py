@@ -140,3 +140,38 @@ def test_a_bad_number_of_sampled_trials_is_one_clear_error(bad, nn_toy):
     task, trials = nn_toy
     with pytest.raises(DataError, match="trial-lstm: parameter 'sampled_trials' must be an integer >= 0"):
         TrialLSTM(fit_durations(task, trials[:8]), sampled_trials=bad)
+
+
+def test_restarts_keep_the_network_with_the_best_validation_score(nn_toy):
+    task, trials = nn_toy
+    train, validation = trials[:8], trials[44:]
+    fitted = fit_durations(task, train)
+    single = TrialLSTM(fitted, **TINY).fit(train, validation)
+    restarted = TrialLSTM(fitted, **TINY, restarts=3).fit(train, validation)
+    scores = restarted.validation_["restart_scores"]
+    # Restart 0 is the network trained without restarts; the others start from other seeds.
+    assert len(scores) == 3 and scores[0] == pytest.approx(single.validation_["best_score"], abs=1e-3)
+    assert restarted.validation_["best_score"] == pytest.approx(max(scores), abs=1e-3)
+    # On this toy another seed beats restart 0, so the kept network is not the single one.
+    assert max(scores) > scores[0]
+    assert not torch.equal(single.model_.out.weight, restarted.model_.out.weight)
+    assert "restart_scores" not in single.validation_
+
+
+def test_restarts_need_validation_trials_and_enter_the_key_only_above_one(nn_toy):
+    task, trials = nn_toy
+    train = trials[:8]
+    fitted = fit_durations(task, train)
+    single = TrialLSTM(fitted, **TINY).fit(train)
+    unvalidated = TrialLSTM(fitted, **TINY, restarts=3).fit(train)
+    assert unvalidated.steps_ == single.steps_ == 12  # one network: nothing to choose by
+    assert torch.equal(single.model_.out.weight, unvalidated.model_.out.weight)
+    assert "restarts" not in single.training_params(SimulatedNoise(0.3, 0))
+    assert TrialLSTM(fitted, **TINY, restarts=3).training_params(SimulatedNoise(0.3, 0))["restarts"] == 3
+
+
+@pytest.mark.parametrize("bad", [0, 1.5])
+def test_a_bad_number_of_restarts_is_one_clear_error(bad, nn_toy):
+    task, trials = nn_toy
+    with pytest.raises(DataError, match="trial-lstm: parameter 'restarts' must be an integer >= 1"):
+        TrialLSTM(fit_durations(task, trials[:8]), restarts=bad)

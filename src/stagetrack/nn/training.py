@@ -52,11 +52,30 @@ class Training:
     best_epoch: int | None = None
     scores: list[tuple[int, float]] = field(default_factory=list)
     seconds: float = 0.0
+    #: With restarts (:func:`best_restart`), the best validation score of every network trained.
+    restart_scores: list[float] = field(default_factory=list)
 
     @property
     def epochs(self) -> int:
         """Epochs run."""
         return len(self.history)
+
+    @property
+    def best_score(self) -> float:
+        """The best validation score of the training (minus infinity without one)."""
+        return max((score for _, score in self.scores), default=-math.inf)
+
+
+def best_restart(trainings: list[Training]) -> Training:
+    """Of networks trained alike but from different seeds, the one with the best validation score.
+
+    The first wins a tie. The result also records every restart's best score, and its ``seconds``
+    are those of all the trainings.
+    """
+    best = max(trainings, key=lambda training: training.best_score)
+    best.restart_scores = [training.best_score for training in trainings]
+    best.seconds = sum(training.seconds for training in trainings)
+    return best
 
 
 def masked_cross_entropy(logits: torch.Tensor, targets: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

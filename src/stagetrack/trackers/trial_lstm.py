@@ -23,7 +23,7 @@ from stagetrack.errors import DataError
 from stagetrack.metrics import macro_f1
 from stagetrack.nn.networks import RecurrentNet
 from stagetrack.nn.sequences import block_frames, block_means, block_targets, frame_estimates, padded_batch
-from stagetrack.nn.training import Training, fit, masked_cross_entropy, new_network
+from stagetrack.nn.training import Training, best_restart, fit, masked_cross_entropy, new_network
 from stagetrack.observations import InputSource, RecognizerOutputs, SimulatedNoise, add_noise, simulated_input
 from stagetrack.trackers.base import Observation
 from stagetrack.trackers.evidence import VectorBank, fit_evidence, top_actions
@@ -32,6 +32,9 @@ from stagetrack.trial import Trial
 
 #: Noise levels of the simulated input on which validation trials score a network (the benchmark's).
 VALIDATION_NOISE = (0.0, 0.1, 0.2, 0.3, 0.5)
+#: Restart k > 0 starts its network from seed ``random_state + k * RESTART_SEED_STEP``: a prime far
+#: from the small seeds one passes as ``random_state``, so a restart does not repeat another seed's network.
+RESTART_SEED_STEP = 7919
 
 
 class TrialLSTM(PerTaskNetwork):
@@ -54,8 +57,11 @@ class TrialLSTM(PerTaskNetwork):
     the task's validation trials (macro F1 on the recognizer's outputs in a recognizer run, else on
     simulated input at the levels of :data:`VALIDATION_NOISE`); after ``max_epochs`` epochs the
     weights of the best evaluation are kept (early stopping). Without validation trials, the last.
-    The defaults were chosen on validation trials, ``sampled_trials`` on held-out development
-    folds of the trials in no test set (README, "Learned trackers").
+    With ``restarts`` k > 1, k networks are trained so, each from its own seed (its weights and its
+    draws of the training input), and the one with the best validation score is kept; without
+    validation trials there is nothing to choose by, and only the first is trained.
+    The defaults were chosen on validation trials, ``sampled_trials`` and ``restarts`` on held-out
+    development folds of the trials in no test set (README, "Learned trackers").
 
     :meth:`input_key`: one network serves every noise level; a recognizer run trains one network
     per recognizer and kind of output (top-1 or probabilities).
@@ -79,6 +85,7 @@ class TrialLSTM(PerTaskNetwork):
         eval_every: int = 5,
         random_state: int = 0,
         sampled_trials: int = 10,
+        restarts: int = 1,
     ) -> None:
         super().__init__(fitted, hidden=hidden, layers=layers, fc=fc, random_state=random_state)
         self.rate_hz = rate_hz
@@ -91,6 +98,9 @@ class TrialLSTM(PerTaskNetwork):
         if not (isinstance(sampled_trials, int) and sampled_trials >= 0):
             raise DataError(f"trial-lstm: parameter 'sampled_trials' must be an integer >= 0, got {sampled_trials!r}")
         self.sampled_trials = sampled_trials
+        if not (isinstance(restarts, int) and restarts >= 1):
+            raise DataError(f"trial-lstm: parameter 'restarts' must be an integer >= 1, got {restarts!r}")
+        self.restarts = restarts
         self.block = block_frames(fitted.task.fps, rate_hz)
 
     @classmethod
@@ -99,12 +109,13 @@ class TrialLSTM(PerTaskNetwork):
         return None if isinstance(source, SimulatedNoise) else source.key
 
     def unused_params(self, source: InputSource | None) -> frozenset[str]:
-        """``sampled_trials`` where no trial is sampled: at 0, and outside a run on a recognizer's outputs.
+        """``sampled_trials`` where no trial is sampled (at 0, and outside a run on a recognizer's outputs); ``restarts`` at 1.
 
-        So it enters the key of a model only where it changed the training, and every network
-        trained without sampled trials keeps the key it had before the parameter existed.
+        So each enters the key of a model only where it changed the training, and every network
+        trained without it keeps the key it had before the parameter existed.
         """
-        return frozenset() if self._samples_trials(source) else frozenset({"sampled_trials"})
+        unused = set() if self._samples_trials(source) else {"sampled_trials"}
+        return frozenset(unused | ({"restarts"} if self.restarts == 1 else set()))
 
     def _samples_trials(self, source: InputSource | None) -> bool:
         """Whether a training under ``source`` adds sampled trials: a run on a recognizer's outputs, ``sampled_trials`` > 0."""
@@ -113,6 +124,13 @@ class TrialLSTM(PerTaskNetwork):
     # -- training -----------------------------------------------------------------------------------
 
     def _train(self, trials: list[Trial], validation: Sequence[Trial], source: InputSource | None) -> Training:
+        restarts = self.restarts if validation else 1
+        return best_restart([self._train_restart(k, trials, validation, source) for k in range(restarts)])
+
+    def _train_restart(
+        self, k: int, trials: list[Trial], validation: Sequence[Trial], source: InputSource | None
+    ) -> Training:
+        """Restart ``k``'s network; restart 0 draws from ``random_state`` alone, as without restarts."""
         recognizer = source if isinstance(source, RecognizerOutputs) else None
         targets = [block_targets(t.steps, self.block) for t in trials]
         outputs_of = {i: recognizer.observations(t) for i, t in enumerate(trials)
@@ -122,7 +140,7 @@ class TrialLSTM(PerTaskNetwork):
         n_sampled = self.sampled_trials if sample is not None else 0
 
         def batches(epoch: int):
-            rng = np.random.default_rng([self.random_state, epoch])
+            rng = np.random.default_rng([self.random_state, epoch, k] if k else [self.random_state, epoch])
             n = len(trials) + n_sampled
             order = rng.permutation(n)
             for chunk in np.array_split(order, -(-n // self.batch_size)):
@@ -142,7 +160,8 @@ class TrialLSTM(PerTaskNetwork):
                 yield padded_batch(inputs, outputs)
 
         net = new_network(
-            self.n_inputs, self.n_outputs, hidden=self.hidden, layers=self.layers, fc=self.fc, seed=self.random_state
+            self.n_inputs, self.n_outputs, hidden=self.hidden, layers=self.layers, fc=self.fc,
+            seed=self.random_state + k * RESTART_SEED_STEP,
         )
         return fit(
             net, batches, masked_cross_entropy, lr=self.lr, epochs=self.max_epochs, max_epochs=self.max_epochs,
@@ -216,7 +235,7 @@ class TrialLSTM(PerTaskNetwork):
             "best_epoch": training.best_epoch,
             "best_score": max((s for _, s in training.scores), default=None),
             "scores": [[e, round(s, 3)] for e, s in training.scores],
-        }
+        } | ({"restart_scores": [round(s, 3) for s in training.restart_scores]} if self.restarts > 1 else {})
 
     # -- online use ---------------------------------------------------------------------------------
 
