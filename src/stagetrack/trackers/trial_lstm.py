@@ -11,7 +11,7 @@ actions (or probability vectors), and its estimate is held until the next block 
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Sequence
+from collections.abc import Hashable, Iterator, Sequence
 from typing import Any, Callable, ClassVar
 
 import numpy as np
@@ -23,7 +23,7 @@ from stagetrack.errors import DataError
 from stagetrack.metrics import macro_f1
 from stagetrack.nn.networks import RecurrentNet
 from stagetrack.nn.sequences import block_frames, block_means, block_targets, frame_estimates, padded_batch
-from stagetrack.nn.training import Training, best_restart, fit, masked_cross_entropy, new_network
+from stagetrack.nn.training import Batch, Training, best_restart, fit, masked_cross_entropy, new_network
 from stagetrack.observations import InputSource, RecognizerOutputs, SimulatedNoise, add_noise, simulated_input
 from stagetrack.trackers.base import Observation
 from stagetrack.trackers.evidence import VectorBank, fit_evidence, top_actions
@@ -124,13 +124,27 @@ class TrialLSTM(PerTaskNetwork):
     # -- training -----------------------------------------------------------------------------------
 
     def _train(self, trials: list[Trial], validation: Sequence[Trial], source: InputSource | None) -> Training:
+        # The training input and the scorer are prepared once and shared by every restart.
+        batches = self._epoch_batches(trials, source)
+        validate = self._scorer(validation, source) if validation else None
         restarts = self.restarts if validation else 1
-        return best_restart([self._train_restart(k, trials, validation, source) for k in range(restarts)])
+        return best_restart([self._train_restart(k, batches, validate) for k in range(restarts)])
 
     def _train_restart(
-        self, k: int, trials: list[Trial], validation: Sequence[Trial], source: InputSource | None
+        self, k: int, batches: Callable[[int, int], Iterator[Batch]], validate: Callable[[RecurrentNet], float] | None
     ) -> Training:
         """Restart ``k``'s network; restart 0 draws from ``random_state`` alone, as without restarts."""
+        net = new_network(
+            self.n_inputs, self.n_outputs, hidden=self.hidden, layers=self.layers, fc=self.fc,
+            seed=self.random_state + k * RESTART_SEED_STEP,
+        )
+        return fit(
+            net, lambda epoch: batches(epoch, k), masked_cross_entropy, lr=self.lr, epochs=self.max_epochs,
+            max_epochs=self.max_epochs, clip=1.0, anneal=True, validate=validate, eval_every=self.eval_every,
+        )
+
+    def _epoch_batches(self, trials: list[Trial], source: InputSource | None) -> Callable[[int, int], Iterator[Batch]]:
+        """The batches of an epoch of restart k, ``batches(epoch, k)``, each trial's input drawn afresh."""
         recognizer = source if isinstance(source, RecognizerOutputs) else None
         targets = [block_targets(t.steps, self.block) for t in trials]
         outputs_of = {i: recognizer.observations(t) for i, t in enumerate(trials)
@@ -139,7 +153,7 @@ class TrialLSTM(PerTaskNetwork):
         sample = self._trial_sampler(trials, outputs_of) if self._samples_trials(source) and outputs_of else None
         n_sampled = self.sampled_trials if sample is not None else 0
 
-        def batches(epoch: int):
+        def batches(epoch: int, k: int) -> Iterator[Batch]:
             rng = np.random.default_rng([self.random_state, epoch, k] if k else [self.random_state, epoch])
             n = len(trials) + n_sampled
             order = rng.permutation(n)
@@ -159,15 +173,7 @@ class TrialLSTM(PerTaskNetwork):
                     outputs.append(targets[i])
                 yield padded_batch(inputs, outputs)
 
-        net = new_network(
-            self.n_inputs, self.n_outputs, hidden=self.hidden, layers=self.layers, fc=self.fc,
-            seed=self.random_state + k * RESTART_SEED_STEP,
-        )
-        return fit(
-            net, batches, masked_cross_entropy, lr=self.lr, epochs=self.max_epochs, max_epochs=self.max_epochs,
-            clip=1.0, anneal=True, validate=self._scorer(validation, source) if validation else None,
-            eval_every=self.eval_every,
-        )
+        return batches
 
     def _trial_sampler(
         self, trials: list[Trial], outputs_of: dict[int, np.ndarray]
@@ -233,7 +239,7 @@ class TrialLSTM(PerTaskNetwork):
             "input": self._validation_cases(trials, source)[0],
             "n_trials": len(trials),
             "best_epoch": training.best_epoch,
-            "best_score": max((s for _, s in training.scores), default=None),
+            "best_score": training.best_score if training.scores else None,
             "scores": [[e, round(s, 3)] for e, s in training.scores],
         } | ({"restart_scores": [round(s, 3) for s in training.restart_scores]} if self.restarts > 1 else {})
 
