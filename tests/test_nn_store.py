@@ -9,7 +9,7 @@ pytestmark = pytest.mark.nn
 torch = pytest.importorskip("torch")
 
 from stagetrack.durations import fit_durations  # noqa: E402
-from stagetrack.nn.store import load_or_fit, model_key, model_path, sidecar_path, trial_fingerprint  # noqa: E402
+from stagetrack.nn.store import code_digest, load_or_fit, model_file, model_key, model_path, sidecar_path, trial_fingerprint  # noqa: E402
 from stagetrack.observations import RecognizerOutputs, SimulatedNoise  # noqa: E402
 from stagetrack.trackers import make_tracker  # noqa: E402
 from stagetrack.trial import make_trial  # noqa: E402
@@ -88,6 +88,32 @@ def test_a_change_of_labels_is_a_change_of_training_data(nn_toy):
     relabelled = make_trial(task, trials[0].name, trials[0].actions[::-1].copy(), task.fps)
     assert trial_fingerprint(relabelled) != trial_fingerprint(trials[0])
     assert trial_fingerprint(trials[0]) == trial_fingerprint(make_trial(task, trials[0].name, trials[0].actions, task.fps))
+
+
+def test_the_code_digest_follows_the_code_but_not_its_comments(tmp_path, monkeypatch):
+    from stagetrack.nn.store import _digest
+
+    monkeypatch.syspath_prepend(str(tmp_path))
+    module = tmp_path / "digested.py"
+
+    def digest_of(source: str) -> str:
+        module.write_text(source)
+        _digest.cache_clear()  # the digest of a module is computed once per process
+        return code_digest(["digested"])
+
+    plain = digest_of("def f(x):\n    return x + 1\n")
+    assert digest_of("# why it adds one\ndef f(x):  # the step after x\n\n    return x + 1\n") == plain
+    assert digest_of("def f(x):\n    return x + 2\n") != plain
+    assert code_digest(["digested", "stagetrack.splits"]) == code_digest(["stagetrack.splits", "digested"])
+
+
+def test_a_change_of_training_code_is_a_new_model(nn_toy, tmp_path, monkeypatch):
+    task, trials = nn_toy
+    tracker = make_tracker("trial-lstm", fit_durations(task, trials[:6]), **TINY["trial-lstm"])
+    before, _ = model_file(tracker, trials[:6], tmp_path)
+    monkeypatch.setattr(type(tracker), "training_modules", (*type(tracker).training_modules, "stagetrack.splits"))
+    after, _ = model_file(tracker, trials[:6], tmp_path)
+    assert after != before
 
 
 @pytest.mark.nn

@@ -1,9 +1,10 @@
 """Saved neural trackers: a key for the training that made a model, and load-or-train by that key.
 
 A model's key hashes what its training depended on (method, task, training trials — by name and
-by a digest of their labels, so that a change of ground truth is a change of data — and the
-training hyper-parameters), so a benchmark rerun on the same split reuses the saved model and any
-change of data or parameters trains a new one. Models are also looked up, read-only, in
+by a digest of their labels, so that a change of ground truth is a change of data — the training
+hyper-parameters, and a digest of the code the training runs, :func:`code_digest`), so a benchmark
+rerun on the same split reuses the saved model and any change of data, parameters or training code
+trains a new one. Models are also looked up, read-only, in
 :data:`SHIPPED_MODELS`: the networks of the synthetic default, shipped with the package so that the
 out-of-the-box demo does not spend minutes training what every fresh clone would train alike.
 This module does not import torch.
@@ -12,8 +13,12 @@ This module does not import torch.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
+import io
 import json
-from collections.abc import Sequence
+import tokenize
+from collections.abc import Iterable, Sequence
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +32,29 @@ def model_key(method: str, task_name: str, train_names: Sequence[str], params: d
     """A short hash of what a training depends on; the order of the trial names does not matter."""
     payload = {"method": method, "task": task_name, "train": sorted(train_names), "params": params}
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def code_digest(modules: Iterable[str]) -> str:
+    """A short hash of the code of these modules (by import name), blind to their comments and blank lines.
+
+    Part of a model's key: a network saved by other training code is never loaded as if this code
+    had trained it (saved networks once outlived the code that trained them, and reruns reported them).
+    """
+    return _digest(tuple(sorted(set(modules))))
+
+
+@lru_cache(maxsize=None)
+def _digest(modules: tuple[str, ...]) -> str:
+    digest = hashlib.sha256()
+    for name in modules:
+        digest.update(name.encode() + b"\0" + _code_tokens(Path(importlib.util.find_spec(name).origin).read_text()).encode())
+    return digest.hexdigest()[:16]
+
+
+def _code_tokens(source: str) -> str:
+    """The source's tokens but comments and line breaks inside statements, one per line."""
+    skipped = (tokenize.COMMENT, tokenize.NL)
+    return "\n".join(t.string for t in tokenize.generate_tokens(io.StringIO(source).readline) if t.type not in skipped)
 
 
 def trial_fingerprint(trial: Trial) -> str:
@@ -76,7 +104,7 @@ def load_or_fit(
 def model_file(tracker: Any, trials: Sequence[Trial], models_dir: str | Path, source: Any = None) -> tuple[Path, Any]:
     """Where ``tracker`` trained on ``trials`` under ``source`` is saved in ``models_dir``, and the source's input key."""
     fingerprints = [trial_fingerprint(t) for t in tracker.training_trials(trials)]
-    params = tracker.training_params(source)
+    params = tracker.training_params(source) | {"code": tracker.training_code()}
     input_key = type(tracker).input_key(source) if source is not None else None
     if input_key is not None:
         params = params | {"input": repr(input_key)}

@@ -74,6 +74,7 @@ class ActionLSTM(WindowedTracker):
 
     name = "action-lstm"
     state_fields = (*WindowedTracker.state_fields, "previous")
+    training_modules = (*WindowedTracker.training_modules, "stagetrack.durations", "stagetrack.splits")
 
     def __init__(
         self,

@@ -25,7 +25,7 @@ import stagetrack
 from stagetrack.durations import FittedTask
 from stagetrack.errors import DataError
 from stagetrack.nn.networks import FrameRunner, RecurrentNet, state_from_lists, state_to_lists
-from stagetrack.nn.store import sidecar_path
+from stagetrack.nn.store import code_digest, sidecar_path
 from stagetrack.nn.sequences import carried_batches
 from stagetrack.nn.training import Batch, Loss, Training, fit, new_network, window_batches
 from stagetrack.nn.windows import Series, Windows, window_frames
@@ -54,6 +54,16 @@ class NeuralTracker(Tracker):
     state_fields: ClassVar[tuple[str, ...]] = ("lstm_state",)
     #: Parameters that change how a trained network is run but not the training.
     inference_params: ClassVar[tuple[str, ...]] = ()
+    #: Modules besides those of the tracker's own classes whose code its training runs; their digest
+    #: is part of a saved network's key (:func:`~stagetrack.nn.store.code_digest`).
+    training_modules: ClassVar[tuple[str, ...]] = (
+        "stagetrack.metrics",
+        "stagetrack.nn.networks",
+        "stagetrack.nn.sequences",
+        "stagetrack.nn.training",
+        "stagetrack.nn.windows",
+        "stagetrack.observations",
+    )
 
     def __init__(self, fitted: FittedTask, hidden: int = 50, layers: int = 2, fc: int = 50, random_state: int = 0) -> None:
         """The network's size (the paper's: 2 LSTM layers of 50 units, FC 50) and the training seed."""
@@ -91,6 +101,11 @@ class NeuralTracker(Tracker):
     def unused_params(self, source: InputSource | None) -> frozenset[str]:
         """Parameters that play no part in a training under ``source``, so not in its model's key: none."""
         return frozenset()
+
+    def training_code(self) -> str:
+        """A digest of the code that trains the network: the modules of the tracker's classes and ``training_modules``."""
+        own = {c.__module__ for c in type(self).__mro__ if issubclass(c, NeuralTracker)}
+        return code_digest(own | set(self.training_modules))
 
     def inference_settings(self) -> dict[str, Any]:
         """The parameters that only change how the trained network is run."""
@@ -240,6 +255,7 @@ class NeuralTracker(Tracker):
             "split_seed": split_seed,
             "input": None if input_key is None else repr(input_key),
             "random_state": self.random_state,
+            "code": self.training_code(),
             "validation": self.validation_,
             "versions": {"stagetrack": stagetrack.__version__, "torch": torch.__version__, "numpy": np.__version__},
         }

@@ -69,6 +69,7 @@ class TrialLSTM(PerTaskNetwork):
 
     name = "trial-lstm"
     state_fields: ClassVar[tuple[str, ...]] = ("lstm_state", "block_sum", "block_count")
+    training_modules = (*PerTaskNetwork.training_modules, "stagetrack.datasets.synthetic", "stagetrack.trackers.evidence")
 
     def __init__(
         self,
