@@ -147,6 +147,15 @@ def test_load_or_fit_reuses_a_saved_recognizer(motion_trials, tmp_path):
     assert elsewhere != path
 
 
+def test_a_change_of_training_code_is_a_new_recognizer_key(motion_trials, monkeypatch):
+    from stagetrack.recognition import recognizer as recognizer_module
+
+    trials = [motion_trials(1, 60)]
+    before = SkeletonRecognizer(**TINY).key(trials)
+    monkeypatch.setattr(recognizer_module, "TRAINING_MODULES", (*recognizer_module.TRAINING_MODULES, "stagetrack.splits"))
+    assert SkeletonRecognizer(**TINY).key(trials) != before
+
+
 def test_leave_one_trial_out_predicts_each_trial_with_a_network_that_never_saw_it(motion_trials, tmp_path):
     trials = [motion_trials(s, 60) for s in (1, 2, 3)]
     result = leave_one_trial_out(trials, CLASSES, TINY | {"epochs": 1}, models_dir=tmp_path, progress=False)

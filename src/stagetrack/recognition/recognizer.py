@@ -34,7 +34,7 @@ from sklearn.metrics import f1_score
 import stagetrack
 from stagetrack.errors import DataError
 from stagetrack.nn.stgcn import STGCN, scaled_blocks
-from stagetrack.nn.store import model_key, sidecar_path
+from stagetrack.nn.store import code_digest, model_key, sidecar_path
 from stagetrack.nn.training import one_thread
 from stagetrack.recognition.data import SkeletonTrial
 from stagetrack.recognition.progress import EpochProgress
@@ -46,6 +46,17 @@ KIND = "stgcn-recognizer"
 CHECKPOINT_FORMAT = 1
 OPTIMIZERS = ("sgd", "adam")
 PREDICT_BATCH = 32
+#: Modules whose code the training runs; their digest is part of a saved network's key
+#: (:func:`~stagetrack.nn.store.code_digest`), so no saved network outlives the code that trained it.
+TRAINING_MODULES = (
+    "stagetrack.nn.stgcn",
+    "stagetrack.nn.training",
+    "stagetrack.recognition.recognizer",
+    "stagetrack.recognition.windows",
+    "stagetrack.skeletons.graph",
+    "stagetrack.skeletons.layouts",
+    "stagetrack.skeletons.sequence",
+)
 
 
 class SkeletonRecognizer:
@@ -133,8 +144,8 @@ class SkeletonRecognizer:
         return frame_offsets(self.window_frames, trial_fps / self.fps, self.causal)
 
     def key(self, trials: Sequence[SkeletonTrial], validation: Sequence[SkeletonTrial] = ()) -> str:
-        """A short hash of the training and validation trials (names and contents) and the parameters."""
-        params = self.get_params()
+        """A short hash of the training and validation trials (names and contents), the parameters and the training code."""
+        params = self.get_params() | {"code": code_digest(TRAINING_MODULES)}
         if validation:
             # Early stopping makes the network depend on the validation trials too.
             params = params | {"validation": sorted(fingerprint(t) for t in validation)}
@@ -317,6 +328,7 @@ class SkeletonRecognizer:
             "data_dir": None if data_dir is None else str(data_dir),
             "trained_on": [fingerprint(t) for t in trials] or self.train_names_,
             "epochs_run": len(self.history_),
+            "code": code_digest(TRAINING_MODULES),
             "versions": {"stagetrack": stagetrack.__version__, "torch": torch.__version__, "numpy": np.__version__},
         } | dict(notes or {})
         _write_atomically(path, lambda tmp: torch.save(checkpoint, tmp))
