@@ -51,18 +51,20 @@ class _RuleTracker(Tracker):
             action = observation
         else:
             try:
-                # argmax stops at the first NaN, so a NaN anywhere is the value found here.
+                # argmax stops at the first NaN, so a NaN anywhere is the value found here; item()
+                # is quicker with the Python int than with numpy's.
+                action = int(observation.argmax())
                 valid = (
                     observation.ndim == 1
                     and len(observation) == self._n_actions
-                    and (value := observation.item(most_probable := observation.argmax())) == value
+                    and (value := observation.item(action)) == value
                 )
-            except (AttributeError, TypeError):
-                # Not an ndarray (a list; a tensor, whose item() takes no index): the full check says what it is.
+            except (AttributeError, TypeError, ValueError):
+                # Not an ndarray (a list; a tensor, whose item() takes no index) or an empty one: the
+                # full check says what it is.
                 valid = False
             if not valid:
                 return self._observe(self._checked(observation))
-            action = int(most_probable)
         if action == self.last_action_:
             self.run_length_ = min(self.run_length_ + 1, CONFIRMING_FRAMES)
         else:
