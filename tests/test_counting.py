@@ -23,10 +23,13 @@ LEGS = Task(
     steps=[0, 1, 2, 1, 2, 1, 2, 1, 2, 3, 0],
 )
 SMALL = {"hidden": 12, "fc": 12, "layers": 1}
+# Budgets with a margin: each network passes with at least eleven of twelve seeds (task-lstm at
+# 80 epochs failed with its seed 0 on one host and passed on another: CPUs round
+# differently, and a budget that passes with one seed only is a test of that host).
 COUNTING = {
     "trial-lstm": SMALL | {"hidden": 16, "rate_hz": 2.0, "max_epochs": 60, "lr": 2e-2, "batch_size": 2},
-    "task-lstm": SMALL | {"window_state": "stream", "epochs": 80, "min_steps": 0, "lr": 1e-2, "batch_size": 16},
-    "action-lstm": SMALL | {"epochs": 60, "min_steps": 0, "lr": 1e-2},
+    "task-lstm": SMALL | {"window_state": "stream", "epochs": 200, "min_steps": 0, "lr": 1e-2, "batch_size": 16},
+    "action-lstm": SMALL | {"epochs": 80, "min_steps": 0, "lr": 5e-3},
 }
 
 
