@@ -1,7 +1,8 @@
 """The development folds on which the hsmm's constants were chosen: they never score a test trial.
 
     python benchmarks/hsmm_development.py [--data ../shared/data] [--methods hsmm 'hsmm[overtime=0.2]' ...]
-                                          [--inputs noise0 noise0.3 stgcn hcn:soft ...] [--jobs N] [--out DIR]
+                                          [--inputs noise0 noise0.3 stgcn hcn:soft ...] [--jobs N]
+                                          [--models DIR] [--out DIR]
 
 For each Lack task, the trials that are in no test set of random split seeds 0-2 (7 per task in
 ``../shared/data``) are held out in turn; each is scored after fitting on the task's other trials
@@ -26,7 +27,9 @@ from joblib import Parallel, delayed
 
 from stagetrack.datasets import DataFolder, open_data
 from stagetrack.durations import fit_durations
+from stagetrack.experiments import trains_network
 from stagetrack.metrics import macro_f1
+from stagetrack.nn.store import load_or_fit
 from stagetrack.observations import InputSource, SimulatedNoise
 from stagetrack.run_folder import script_command, write_measurements
 from stagetrack.splits import split_tasks, trials_by_task
@@ -58,14 +61,22 @@ def input_source(spec: str, folder: DataFolder, trials: list[Trial]) -> InputSou
     return folder.recognizer(name, trials, soft=kind.startswith("soft"), outside="null" if kind == "soft-null" else "drop")
 
 
-def method_scores(data: str, spec: str, method: str) -> list[float]:
-    """Macro F1 (percent) of one method on one input, per development fold (a job of its own)."""
+def method_scores(data: str, spec: str, method: str, models: Path | None = None) -> list[float]:
+    """Macro F1 (percent) of one method on one input, per development fold (a job of its own).
+
+    With ``models``, networks are loaded from that folder, or trained and saved there (as a
+    benchmark's ``--models`` does), so that methods differing only in how a network is run share it.
+    """
     folder = open_data(data)
     trials = folder.trials(LACK)
     source = input_source(spec, folder, trials)
     scores = []
     for held, train, validation in development_folds(trials):
-        tracker = make_tracker(method, fit_durations(held.task, train)).fit(train, validation=validation, source=source)
+        tracker = make_tracker(method, fit_durations(held.task, train))
+        if models is not None and trains_network(tracker):
+            tracker = load_or_fit(tracker, train, models, validation=validation, source=source)
+        else:
+            tracker.fit(train, validation=validation, source=source)
         scores.append(macro_f1(held.steps, tracker.predict(source.observations(held))))
     return scores
 
@@ -77,6 +88,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--methods", nargs="+", default=["hsmm", "hsmm[overtime=0.2]", "hsmm[skips=false]"])
     parser.add_argument("--inputs", nargs="+", default=DEFAULT_INPUTS)
     parser.add_argument("--jobs", type=int, default=1, help="parallel processes, one job per input and method (default 1)")
+    parser.add_argument("--models", type=Path, help="folder to load networks from, or train and save them in")
     parser.add_argument("--out", type=Path, help="run folder to write results.csv and config.json to")
     args = parser.parse_args(argv)
     if args.jobs < 1:
@@ -86,7 +98,7 @@ def main(argv: list[str] | None = None) -> None:
     print("| input | " + " | ".join(args.methods) + " |\n| --- |" + " ---: |" * len(args.methods))
     jobs = [(spec, method) for spec in args.inputs for method in args.methods]
     results = Parallel(n_jobs=args.jobs, return_as="generator")(
-        delayed(method_scores)(args.data, spec, method) for spec, method in jobs
+        delayed(method_scores)(args.data, spec, method, args.models) for spec, method in jobs
     )
     rows = []
     for spec in args.inputs:

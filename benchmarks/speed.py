@@ -27,6 +27,7 @@ import argparse
 import copy
 import sys
 import time
+from operator import index
 from pathlib import Path
 from types import MethodType
 
@@ -134,7 +135,7 @@ def _identity(tracker: Tracker, observation, nan_check: bool = True):
 
 def _count_run(tracker: _RuleTracker, observation) -> int:
     """The rule trackers' ``_observe`` without its checks: the action, and the run of equal frames."""
-    action = observation if type(observation) is int else int(observation.argmax())
+    action = observation if type(observation) is int else index(observation.argmax())
     if action == tracker.last_action_:
         tracker.run_length_ = min(tracker.run_length_ + 1, CONFIRMING_FRAMES)
     else:

@@ -23,9 +23,12 @@ LEGS = Task(
     steps=[0, 1, 2, 1, 2, 1, 2, 1, 2, 3, 0],
 )
 SMALL = {"hidden": 12, "fc": 12, "layers": 1}
-# Budgets with a margin: each network passes with at least eleven of twelve seeds (task-lstm at
-# 80 epochs failed with its seed 0 on one host and passed on another: CPUs round
-# differently, and a budget that passes with one seed only is a test of that host).
+# Budgets with a margin: on the host where they were chosen each network passed with at least
+# eleven of twelve seeds. CPUs round differently, so which seed fails moves from host to host
+# (seed 0 of task-lstm and action-lstm failed on one host and passed on two others); the test
+# therefore trains three seeds and asks two of them to count, so that it tests the network and
+# not the host's rounding of one seed.
+SEEDS = (0, 1, 2)
 COUNTING = {
     "trial-lstm": SMALL | {"hidden": 16, "rate_hz": 2.0, "max_epochs": 60, "lr": 2e-2, "batch_size": 2},
     "task-lstm": SMALL | {"window_state": "stream", "epochs": 200, "min_steps": 0, "lr": 1e-2, "batch_size": 16},
@@ -61,16 +64,20 @@ def test_windows_from_a_zero_state_cannot_count(legs):
     assert accuracy(tracker, test) < 0.65
 
 
+def counts(tracker, test) -> bool:
+    """Right on more than 80 % of the frames, and legs 2-4 told apart from leg 1: every leg step
+    predicted on more than half of the frames where it is true."""
+    predicted = np.concatenate([tracker.predict(t.ideal_actions) for t in test])
+    truth = np.concatenate([t.steps for t in test])
+    return accuracy(tracker, test) > 0.8 and all(np.mean(predicted[truth == step] == step) > 0.5 for step in range(1, 9))
+
+
 @pytest.mark.parametrize("method", list(COUNTING))
 def test_every_network_trained_on_the_trial_as_it_runs_counts(method, legs):
     fitted, train, validation, test = legs
-    tracker = make_tracker(method, fitted, **COUNTING[method]).fit(train, validation)
-    assert accuracy(tracker, test) > 0.8
-    # Legs 2-4 are told apart from leg 1: every leg step is predicted where it is true.
-    predicted = np.concatenate([tracker.predict(t.ideal_actions) for t in test])
-    truth = np.concatenate([t.steps for t in test])
-    for step in range(1, 9):
-        assert np.mean(predicted[truth == step] == step) > 0.5, step
+    counted = {seed: counts(make_tracker(method, fitted, **COUNTING[method], random_state=seed).fit(train, validation), test)
+               for seed in SEEDS}
+    assert sum(counted.values()) >= 2, f"{method} counts with seeds {[s for s, ok in counted.items() if ok]} only"
 
 
 def test_the_action_lstm_does_not_run_ahead_on_a_minute_of_null(legs):

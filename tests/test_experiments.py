@@ -46,6 +46,8 @@ def test_noise_run_writes_every_output_on_the_real_lack_trials(noise_run):
     assert "hmm-viterbi (offline)" in table and "±" in table
     meta = json.loads((noise_run / "config.json").read_text())
     assert meta["config"]["split_seeds"] == 2 and "numpy" in meta["versions"]
+    # Where it ran: seeded networks come out otherwise on another instruction set.
+    assert meta["versions"]["cpu"] and meta["versions"]["blas_architecture"]
 
 
 @pytest.mark.realdata

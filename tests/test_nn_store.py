@@ -19,6 +19,12 @@ TINY = {
     "action-lstm": {"hidden": 8, "fc": 8, "epochs": 1, "min_steps": 0, "window_s": 4.0, "wait_s": 0.0},
     "trial-lstm": {"hidden": 8, "fc": 8, "max_epochs": 1, "rate_hz": 2.5},
 }
+#: A setting of how each network is run, other than its default: the saved network serves it.
+INFERENCE = {
+    "task-lstm": {"inference": "window"},
+    "action-lstm": {"inference": "window"},
+    "trial-lstm": {"early_confidence": 0.8},
+}
 
 
 def test_the_key_ignores_trial_order_and_follows_everything_else():
@@ -56,7 +62,7 @@ def test_load_or_fit_trains_and_saves_once_then_loads(method, nn_toy, tmp_path, 
         raise AssertionError("load_or_fit trained although a matching model was saved")
 
     monkeypatch.setattr(type(first), "fit", no_training)
-    settings = {"inference": "window"} if first.inference_params else {}
+    settings = INFERENCE.get(method, {})
     again = load_or_fit(make_tracker(method, fitted, **settings, **tiny), train[::-1], tmp_path)
     assert again.inference_settings() == settings  # the caller's inference settings, the saved network
     assert torch.equal(again.model_.out.weight, first.model_.out.weight)

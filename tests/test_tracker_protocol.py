@@ -147,9 +147,11 @@ class TensorLike:
         (np.int64(7), r"observation 7 is not an action index"),
         (np.array([0.5, 0.5]), r"observation is a vector of shape \(2,\), expected an action index 0..3 or 4 prob"),
         (np.array([0.5, np.nan, 0.2, 0.3]), r"soft observation holds NaN"),
+        (np.array([0.5, 0.2, 0.3, np.nan]), r"soft observation holds NaN"),
         (np.array([]), r"observation is a vector of shape \(0,\)"),
         (np.full((1, 4), 0.25), r"observation is a vector of shape \(1, 4\)"),
         (np.full((4, 1), 0.25), r"observation is a vector of shape \(4, 1\)"),
+        (np.full((4, 2), 0.125), r"observation is a vector of shape \(4, 2\)"),
         ("a", r"observation is str, expected an action index"),
         (True, r"observation is bool"),
         (TensorLike(), r"observation is TensorLike, expected an action index"),
@@ -161,12 +163,14 @@ def test_update_rejects_what_is_not_an_observation_of_the_task(tracker, observat
         tracker.update(observation)
 
 
-def test_update_takes_numpy_integers_and_lists(tracker):
+def test_update_takes_numpy_integers_lists_and_float32_vectors(tracker):
     first = run(tracker, OBSERVATIONS[:20])
     tracker.reset()
     np.testing.assert_array_equal([tracker.update(np.int32(o)) for o in OBSERVATIONS[:20]], first)
     tracker.reset()
     np.testing.assert_array_equal([tracker.update(list(np.eye(4)[o])) for o in OBSERVATIONS[:20]], first)
+    tracker.reset()
+    np.testing.assert_array_equal([tracker.update(np.eye(4, dtype=np.float32)[o]) for o in OBSERVATIONS[:20]], first)
 
 
 def test_estimate_reports_the_current_step(tracker):

@@ -1,5 +1,7 @@
 """The trial LSTM: blocks of frames held causally, whole-trial training with early stopping, recognizer runs."""
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -175,3 +177,54 @@ def test_a_bad_number_of_restarts_is_one_clear_error(bad, nn_toy):
     task, trials = nn_toy
     with pytest.raises(DataError, match="trial-lstm: parameter 'restarts' must be an integer >= 1"):
         TrialLSTM(fit_durations(task, trials[:8]), restarts=bad)
+
+
+def test_an_early_estimate_is_the_network_on_the_block_so_far_when_it_is_sure_enough(nn_toy):
+    task, trials = nn_toy
+    fitted = fit_durations(task, trials[:8])
+    held = TrialLSTM(fitted, **TINY).fit(trials[:8])
+    early = copy.deepcopy(held)
+    early.early_confidence = 1e-6  # any step the network gives is sure enough
+    observations = simulated_input(trials[40], 0.2, 0)
+    held_steps, early_steps = held.predict(observations), early.predict(observations)
+    ends = np.arange(len(observations)) % 2 == 1  # frame 2k + 1 ends block k
+    np.testing.assert_array_equal(early_steps[ends], held_steps[ends])  # the blocks run the same
+    # Inside block k: the network over blocks 0..k-1 and then the mean of block k so far (one frame).
+    means = held._block_inputs(observations)
+    with torch.inference_mode():
+        for frame in np.flatnonzero(~ends)[:20]:
+            k = frame // 2
+            x = np.vstack([means[:k], np.eye(task.n_actions, dtype=np.float32)[observations[frame]][None]])
+            assert early_steps[frame] == int(held.model_(torch.from_numpy(x)[None])[0, -1].argmax())
+    assert (early_steps[~ends] != held_steps[~ends]).any()  # on this toy it moves on early somewhere
+
+
+def test_early_confidence_only_changes_how_the_network_is_run(nn_toy, tmp_path):
+    from stagetrack.nn.store import model_file
+
+    task, trials = nn_toy
+    fitted = fit_durations(task, trials[:8])
+    tracker = TrialLSTM(fitted, **TINY).fit(trials[:8])
+    source = SimulatedNoise(0.0, 0)
+    early = TrialLSTM(fitted, **TINY, early_confidence=0.7)
+    assert model_file(early, trials[:8], tmp_path, source) == model_file(tracker, trials[:8], tmp_path, source)
+    loaded = TrialLSTM.load(tracker.save(tmp_path / "net.pt"), fitted, early_confidence=0.7)
+    assert loaded.early_confidence == 0.7
+    # Its state mid-block carries the last block's estimate: a tracker restored there goes on alike.
+    observations = simulated_input(trials[40], 0.2, 0).tolist()
+    loaded.reset()
+    for o in observations[:11]:
+        loaded.update(o)
+    state = loaded.get_state()
+    rest = [loaded.update(o) for o in observations[11:]]
+    again = TrialLSTM.load(tmp_path / "net.pt", fitted, early_confidence=0.7)
+    again.reset()
+    again.set_state(state)
+    assert [again.update(o) for o in observations[11:]] == rest
+
+
+@pytest.mark.parametrize("bad", [0.0, 1.5])
+def test_a_bad_early_confidence_is_one_clear_error(bad, nn_toy):
+    task, trials = nn_toy
+    with pytest.raises(DataError, match=r"trial-lstm: parameter 'early_confidence' must lie in \(0, 1\] or be None"):
+        TrialLSTM(fit_durations(task, trials[:8]), early_confidence=bad)

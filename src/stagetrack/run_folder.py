@@ -25,6 +25,7 @@ import json
 import os
 import platform
 import shlex
+import sys
 import time
 from importlib import metadata
 from pathlib import Path
@@ -32,6 +33,7 @@ from pathlib import Path
 import pandas as pd
 from joblib import Parallel, delayed
 from rich.console import Console
+from threadpoolctl import threadpool_info
 
 from stagetrack.config import BenchConfig
 from stagetrack.experiments import BenchResult
@@ -79,13 +81,36 @@ def script_command(script: str, argv: list[str]) -> str:
 
 def package_versions() -> dict[str, str]:
     """Installed versions of stagetrack and what its results depend on."""
-    versions = {"python": platform.python_version(), "platform": platform.platform()}
+    versions = {"python": platform.python_version(), "platform": platform.platform(), **processor()}
     for package in VERSIONED_PACKAGES:
         try:
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
             versions[package] = "not installed"
     return versions
+
+
+def processor() -> dict[str, str]:
+    """The processor's model and the instruction set its numerical kernels run on.
+
+    The same seeded training gives other networks on another processor, since BLAS and PyTorch
+    pick kernels by instruction set and those round differently: a run folder says where it ran.
+    """
+    found = {"cpu": _cpu_model() or platform.processor() or "unknown"}
+    blas = [i.get("architecture") for i in threadpool_info() if i.get("internal_api") == "openblas"]
+    if blas and blas[0]:
+        found["blas_architecture"] = blas[0]
+    if "torch" in sys.modules:  # only where the run used it: importing torch takes seconds
+        found["torch_cpu_capability"] = sys.modules["torch"].backends.cpu.get_cpu_capability()
+    return found
+
+
+def _cpu_model() -> str | None:
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        return None
+    return next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), None)
 
 
 SYNTHETIC_BANNER = (

@@ -179,7 +179,11 @@ class Tracker(ABC):
         return self._checked(observation)
 
     def _checked(self, observation: Any) -> int | np.ndarray:
-        """A valid observation as an ``int`` or a float64 vector; else a one-line DataError."""
+        """A valid observation as an ``int`` or a float64 vector; else a one-line DataError.
+
+        The error drops its context (``from None``): the rule trackers call this from an ``except``
+        clause of their fast path, whose failed test is nothing the user needs to read.
+        """
         n = self._n_actions
         if isinstance(observation, (int, np.integer)) and not isinstance(observation, (bool, np.bool_)):
             if 0 <= observation < n:
@@ -187,16 +191,18 @@ class Tracker(ABC):
             raise DataError(
                 f"{self.name}: observation {int(observation)} is not an action index of task "
                 f"{self.task.name!r} (expected 0..{n - 1}; map dataset class ids with Task.action_index)"
-            )
+            ) from None
         vector = np.asarray(observation, dtype=np.float64) if isinstance(observation, (list, tuple, np.ndarray)) else None
         if vector is None or vector.shape != (n,):
             shape = "a vector of shape " + str(vector.shape) if vector is not None else type(observation).__name__
             raise DataError(
                 f"{self.name}: observation is {shape}, expected an action index 0..{n - 1} or "
                 f"{n} probabilities (task {self.task.name!r})"
-            )
+            ) from None
         if not math.isfinite(vector.dot(vector)):
-            raise DataError(f"{self.name}: soft observation holds NaN or infinite values: {vector.tolist()}")
+            raise DataError(
+                f"{self.name}: soft observation holds NaN or infinite values: {vector.tolist()}"
+            ) from None
         return vector
 
 

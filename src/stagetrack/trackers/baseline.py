@@ -8,6 +8,8 @@ spent in the step reaches a threshold. Soft observations are reduced to their mo
 
 from __future__ import annotations
 
+from operator import index
+
 import numpy as np
 from scipy.stats import norm
 
@@ -20,6 +22,7 @@ CONFIRMING_FRAMES = 3
 # Stands for the action of the step after the last one: no observation equals it, so neither
 # tracker can move past the last step.
 NO_ACTION = -1
+_TRUE = np.True_
 
 
 class _RuleTracker(Tracker):
@@ -44,27 +47,23 @@ class _RuleTracker(Tracker):
         """Check the observation, reduce it to an action index and count its run of equal frames.
 
         A soft observation counts as its most probable action. The common cases are checked
-        inline, for speed (a soft update is about a microsecond, so every attribute read counts);
-        anything else goes through the full check and comes back converted.
+        inline, for speed (a soft update is about a microsecond, so every call counts); anything
+        else goes through the full check, which raises or converts it.
         """
         if type(observation) is int and 0 <= observation < self._n_actions:
             action = observation
         else:
             try:
-                # argmax stops at the first NaN, so a NaN anywhere is the value found here; item()
-                # is quicker with the Python int than with numpy's.
-                action = int(observation.argmax())
-                valid = (
-                    observation.ndim == 1
-                    and len(observation) == self._n_actions
-                    and (value := observation.item(action)) == value
-                )
-            except (AttributeError, TypeError, ValueError):
-                # Not an ndarray (a list; a tensor, whose item() takes no index) or an empty one: the
-                # full check says what it is.
-                valid = False
-            if not valid:
-                return self._observe(self._checked(observation))
+                # operator.index makes numpy's index a Python int five times faster than int().
+                action = index(observation.argmax())
+                # argmax stops at the first NaN, so a NaN anywhere is the value read here. An
+                # element of a float vector equals itself as numpy's True; a NaN, the row of a
+                # 2-D array or a tensor's element does not, and takes the full check.
+                if len(observation) != self._n_actions or ((value := observation[action]) == value) is not _TRUE:
+                    raise ValueError("not a float vector of the task's size")
+            except (AttributeError, TypeError, ValueError, IndexError):
+                # Not an ndarray (a list), an empty one, a NaN, a wrong shape: the full check says what it is.
+                action = _action_of(self._checked(observation))
         if action == self.last_action_:
             self.run_length_ = min(self.run_length_ + 1, CONFIRMING_FRAMES)
         else:
@@ -162,6 +161,11 @@ class BaselineProb(_RuleTracker):
             self.time_in_step_ = 0.0
         self.step_ = step
         return step
+
+
+def _action_of(observation: int | np.ndarray) -> int:
+    """The action of a checked observation: the index itself, or a vector's most probable action."""
+    return observation if type(observation) is int else index(observation.argmax())
 
 
 def completion_times(fitted: FittedTask, threshold: float) -> np.ndarray:

@@ -6,7 +6,8 @@ is trained by backpropagation through whole trials, so its hidden state learns t
 task the worker is. To keep whole trials short (a few hundred steps) it runs at a reduced input rate,
 ``rate_hz``: every block of ``round(fps / rate_hz)`` frames it is fed the mean of the block's one-hot
 actions (or probability vectors), and its estimate is held until the next block ends (see
-:mod:`stagetrack.nn.sequences`); that is causal, at most a block behind.
+:mod:`stagetrack.nn.sequences`); that is causal, at most a block behind. With ``early_confidence``
+it may move on within a block, when the network fed the block so far is confident enough.
 """
 
 from __future__ import annotations
@@ -63,12 +64,20 @@ class TrialLSTM(PerTaskNetwork):
     The defaults were chosen on validation trials, ``sampled_trials`` and ``restarts`` on held-out
     development folds of the trials in no test set (README, "Learned trackers").
 
+    Online, the estimate is held from the end of one block to the end of the next, so it lags a
+    step change by up to a block. With ``early_confidence`` p, at every frame inside a block the
+    network is also fed the mean of the block's frames so far, from the state of the last complete
+    block (which this does not change), and its most probable step becomes the estimate when its
+    probability is at least p; otherwise the last block's estimate holds. It only changes how a
+    trained network is run (an inference parameter, not in a saved network's key).
+
     :meth:`input_key`: one network serves every noise level; a recognizer run trains one network
     per recognizer and kind of output (top-1 or probabilities).
     """
 
     name = "trial-lstm"
-    state_fields: ClassVar[tuple[str, ...]] = ("lstm_state", "block_sum", "block_count")
+    state_fields: ClassVar[tuple[str, ...]] = ("lstm_state", "block_sum", "block_count", "block_step")
+    inference_params: ClassVar[tuple[str, ...]] = ("early_confidence",)
     training_modules = (*PerTaskNetwork.training_modules, "stagetrack.datasets.synthetic", "stagetrack.trackers.evidence")
 
     def __init__(
@@ -87,6 +96,7 @@ class TrialLSTM(PerTaskNetwork):
         random_state: int = 0,
         sampled_trials: int = 10,
         restarts: int = 1,
+        early_confidence: float | None = None,
     ) -> None:
         super().__init__(fitted, hidden=hidden, layers=layers, fc=fc, random_state=random_state)
         self.rate_hz = rate_hz
@@ -102,6 +112,9 @@ class TrialLSTM(PerTaskNetwork):
         if not (isinstance(restarts, int) and restarts >= 1):
             raise DataError(f"trial-lstm: parameter 'restarts' must be an integer >= 1, got {restarts!r}")
         self.restarts = restarts
+        if early_confidence is not None and not 0.0 < early_confidence <= 1.0:
+            raise DataError(f"trial-lstm: parameter 'early_confidence' must lie in (0, 1] or be None, got {early_confidence!r}")
+        self.early_confidence = early_confidence
         self.block = block_frames(fitted.task.fps, rate_hz)
 
     @classmethod
@@ -251,6 +264,7 @@ class TrialLSTM(PerTaskNetwork):
         super().reset()
         self.block_sum = np.zeros(self.n_inputs)
         self.block_count = 0
+        self.block_step = 0
         self.step_ = 0
 
     def update(self, observation: Observation) -> int:
@@ -262,13 +276,24 @@ class TrialLSTM(PerTaskNetwork):
             self.block_sum += observation
         self.block_count += 1
         if self.block_count == self.block:
-            self._advance(self._features(self.block_sum))
+            self.block_step = self._advance(self._features(self.block_sum))
             self.block_sum[:] = 0.0
             self.block_count = 0
+        elif self.early_confidence is not None:
+            self.step_ = self._early_step()
         return self.step_
 
-    def _features(self, block_sum: np.ndarray) -> torch.Tensor:
-        np.divide(block_sum, self.block, out=self._x_view[0], casting="unsafe")
+    def _early_step(self) -> int:
+        """The step of the block so far if the network is sure enough of it, else the last block's."""
+        with torch.inference_mode():
+            logits, _ = self._runner.step(self._features(self.block_sum, self.block_count), self._lstm_state)
+            probabilities = torch.softmax(logits[0], 0)
+            step = int(probabilities.argmax())
+            return step if float(probabilities[step]) >= self.early_confidence else self.block_step
+
+    def _features(self, block_sum: np.ndarray, frames: int | None = None) -> torch.Tensor:
+        """The network's input: the mean of a block's ``frames`` (all of them by default) from their sum."""
+        np.divide(block_sum, frames or self.block, out=self._x_view[0], casting="unsafe")
         return self._x
 
     def _step_from(self, logits: torch.Tensor) -> int:
