@@ -27,9 +27,8 @@ from joblib import Parallel, delayed
 
 from stagetrack.datasets import DataFolder, open_data
 from stagetrack.durations import fit_durations
-from stagetrack.experiments import trains_network
+from stagetrack.experiments import fit_tracker
 from stagetrack.metrics import macro_f1
-from stagetrack.nn.store import load_or_fit
 from stagetrack.observations import InputSource, SimulatedNoise
 from stagetrack.run_folder import script_command, write_measurements
 from stagetrack.splits import split_tasks, trials_by_task
@@ -72,11 +71,7 @@ def method_scores(data: str, spec: str, method: str, models: Path | None = None)
     source = input_source(spec, folder, trials)
     scores = []
     for held, train, validation in development_folds(trials):
-        tracker = make_tracker(method, fit_durations(held.task, train))
-        if models is not None and trains_network(tracker):
-            tracker = load_or_fit(tracker, train, models, validation=validation, source=source)
-        else:
-            tracker.fit(train, validation=validation, source=source)
+        tracker = fit_tracker(make_tracker(method, fit_durations(held.task, train)), train, validation, source, models)
         scores.append(macro_f1(held.steps, tracker.predict(source.observations(held))))
     return scores
 

@@ -21,6 +21,8 @@ from collections import Counter
 from collections.abc import Hashable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -305,14 +307,25 @@ def _fit_one(
     split_seed: int, source: InputSource | None,
 ) -> Tracker:
     tracker = make_tracker(method, fitted, **config.method_params.get(method, {}))
+    return fit_tracker(
+        tracker, train, validation, source, config.models_dir,
+        data_dir=config.data, split_seed=split_seed, split=config.split,
+    )
+
+
+def fit_tracker(
+    tracker: Tracker, train: list[Trial], validation: list[Trial], source: InputSource | None,
+    models_dir: str | Path | None = None, **description: Any,
+) -> Tracker:
+    """``tracker`` fitted on ``train``; a network is loaded from ``models_dir`` if saved there, else trained and saved.
+
+    ``description`` (``data_dir``, ``split_seed``, ``split``) goes into a newly saved network's sidecar.
+    """
     # Networks are stored by their training (nn.store); trackers that fit in a moment are refitted.
-    if config.models_dir is not None and trains_network(tracker):
+    if models_dir is not None and trains_network(tracker):
         from stagetrack.nn.store import load_or_fit
 
-        return load_or_fit(
-            tracker, train, config.models_dir, validation=validation, source=source,
-            data_dir=config.data, split_seed=split_seed, split=config.split,
-        )
+        return load_or_fit(tracker, train, models_dir, validation=validation, source=source, **description)
     return tracker.fit(train, validation=validation, source=source)
 
 
