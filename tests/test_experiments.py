@@ -74,6 +74,8 @@ def test_har_run_on_the_real_stgcn_outputs(shared_data, tmp_path):
     assert (results["condition"] == "stgcn").all() and results["noise"].isna().all()
     assert results[SCORES].stack().between(0, 100).all()
     assert "left out of the scores" in (tmp_path / "report.md").read_text()
+    # ...and gets no trackers of its own, which would be trained and never scored.
+    assert sorted(f.name.split("__")[0] for f in (tmp_path / "fitted").iterdir()) == LACK
 
 
 @pytest.mark.realdata

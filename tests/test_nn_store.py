@@ -23,7 +23,7 @@ TINY = {
 INFERENCE = {
     "task-lstm": {"inference": "window"},
     "action-lstm": {"inference": "window"},
-    "trial-lstm": {"early_confidence": 0.8},
+    "trial-lstm": {"early_confidence": None},
 }
 
 

@@ -182,7 +182,7 @@ def test_a_bad_number_of_restarts_is_one_clear_error(bad, nn_toy):
 def test_an_early_estimate_is_the_network_on_the_block_so_far_when_it_is_sure_enough(nn_toy):
     task, trials = nn_toy
     fitted = fit_durations(task, trials[:8])
-    held = TrialLSTM(fitted, **TINY).fit(trials[:8])
+    held = TrialLSTM(fitted, **TINY, early_confidence=None).fit(trials[:8])
     early = copy.deepcopy(held)
     early.early_confidence = 1e-6  # any step the network gives is sure enough
     observations = simulated_input(trials[40], 0.2, 0)
@@ -204,7 +204,7 @@ def test_early_confidence_only_changes_how_the_network_is_run(nn_toy, tmp_path):
 
     task, trials = nn_toy
     fitted = fit_durations(task, trials[:8])
-    tracker = TrialLSTM(fitted, **TINY).fit(trials[:8])
+    tracker = TrialLSTM(fitted, **TINY, early_confidence=None).fit(trials[:8])
     source = SimulatedNoise(0.0, 0)
     early = TrialLSTM(fitted, **TINY, early_confidence=0.7)
     assert model_file(early, trials[:8], tmp_path, source) == model_file(tracker, trials[:8], tmp_path, source)
@@ -223,7 +223,7 @@ def test_early_confidence_only_changes_how_the_network_is_run(nn_toy, tmp_path):
     assert [again.update(o) for o in observations[11:]] == rest
 
 
-@pytest.mark.parametrize("bad", [0.0, 1.5])
+@pytest.mark.parametrize("bad", [0.0, 1.5, "None"])
 def test_a_bad_early_confidence_is_one_clear_error(bad, nn_toy):
     task, trials = nn_toy
     with pytest.raises(DataError, match=r"trial-lstm: parameter 'early_confidence' must lie in \(0, 1\] or be None"):

@@ -149,7 +149,8 @@ def run_benchmark(config: BenchConfig, progress: bool = True) -> BenchResult:
     result = _collect(outputs, config.methods, notes)
     result.cpu_s = {phase: round(seconds, 1) for phase, seconds in cpu_s.items()}
     result.fitted = {
-        (seed, name): _any_tracker(by_method).fitted for seed, by_task in trackers.items() for name, by_method in by_task.items()
+        (seed, name): _any_tracker(by_method).fitted
+        for seed, by_task in trackers.items() for name, by_method in by_task.items()
     }
     return result
 
@@ -169,7 +170,10 @@ def input_conditions(
     outputs = folder.recognizer(config.predictions, trials, soft=config.soft, outside=config.outside_classes)
     skipped = sorted({t.task.name for t in trials if not outputs.covers(t)})
     if skipped:
-        notes.append(f"no recognizer outputs for {', '.join(skipped)}: trained on, but left out of the scores")
+        notes.append(
+            f"no recognizer outputs for {', '.join(skipped)}: left out of the scores and given no trackers of its own;"
+            " its trials still train the trackers that learn from every task"
+        )
     kind = f"probabilities, classes outside the task: {config.outside_classes}" if config.soft else "top-1"
     notes.append(f"recognizer: {outputs.name} ({kind})")
     return (outputs,)
@@ -195,9 +199,7 @@ def fit_trackers(
     """
     progress = progress or Progress(Console(stderr=True), enabled=False)
     groups = sorted(_fit_groups(config, splits, conditions), key=_expected_cost, reverse=True)
-    trackers: dict[int, dict[str, FittedTrackers]] = {
-        seed: {name: {} for name in by_task} for seed, by_task in splits.items()
-    }
+    trackers: dict[int, dict[str, FittedTrackers]] = {seed: {} for seed in splits}
     trained = []
     overall = progress.add("fitting trackers", total=len(groups))
     with progress.relays() as hub:
@@ -207,7 +209,7 @@ def fit_trackers(
         )
         for i, fitted, did_train, seconds in Parallel(n_jobs=config.n_jobs, return_as="generator_unordered")(calls):
             for fit, tracker in zip(groups[i].fits, fitted):
-                trackers[groups[i].split_seed][fit.task].setdefault(fit.method, {})[fit.key] = tracker
+                trackers[groups[i].split_seed].setdefault(fit.task, {}).setdefault(fit.method, {})[fit.key] = tracker
             trained += [groups[i].label] if did_train else []
             if cpu_s is not None:
                 phase = f"fitting {groups[i].method}"
@@ -218,24 +220,29 @@ def fit_trackers(
         if networks:
             where = f"; saved in {config.models_dir}" if config.models_dir is not None else ""
             notes.append(f"networks: {len(trained)} trained, {networks - len(trained)} loaded{where}")
-    # Methods in the configured order, whatever order the groups finished in.
+    # Tasks and methods in the configured order, whatever order the groups finished in.
     return {
-        seed: {name: {m: by_method[m] for m in config.methods} for name, by_method in by_task.items()}
+        seed: {name: {m: by_task[name][m] for m in config.methods} for name in splits[seed] if name in by_task}
         for seed, by_task in trackers.items()
     }
 
 
 def _fit_groups(config: BenchConfig, splits: SplitsBySeed, conditions: Sequence[InputSource]) -> Iterator[_FitGroup]:
-    """Every fit of the run, grouped by split, method and shared training."""
+    """Every fit of the run, grouped by split, method and shared training.
+
+    A task with no test trial to score under ``conditions`` (no recognizer outputs) gets no
+    trackers: they would be trained and never scored. Its trials still train every task's trackers.
+    """
     for seed, by_task in splits.items():
         train = [t for split in by_task.values() for t in split.train]
         durations = {name: fit_durations(split.train[0].task, split.train) for name, split in by_task.items()}
         validation = {name: split.validation for name, split in by_task.items()}
+        fitted_tasks = [name for name, split in by_task.items() if not conditions or _scored_trials(split, conditions)]
         for method in config.methods:
             cls = tracker_class(method)
             sources = {cls.input_key(source): source for source in conditions} or {None: None}
             grouped: dict[Hashable, list[_Fit]] = {}
-            for name in by_task:
+            for name in fitted_tasks:
                 tracker = make_tracker(method, durations[name], **config.method_params.get(method, {}))
                 for key, source in sources.items():
                     grouped.setdefault((key, _shared_training(tracker, train)), []).append(_Fit(method, name, key, source))
@@ -333,6 +340,11 @@ def _any_tracker(trackers: FittedTrackers) -> Tracker:
     return next(iter(next(iter(trackers.values())).values()))
 
 
+def _scored_trials(split: Split, conditions: Sequence[InputSource]) -> list[Trial]:
+    """The split's test trials that every condition has input for, by name."""
+    return sorted((t for t in split.test if all(c.covers(t) for c in conditions)), key=lambda t: t.name)
+
+
 def _jobs(
     splits: SplitsBySeed, trackers: dict[int, dict[str, FittedTrackers]], conditions: tuple[InputSource, ...]
 ) -> Iterator[_Job]:
@@ -340,7 +352,9 @@ def _jobs(
     for condition in conditions:
         for split_seed, by_task in splits.items():
             for name, split in by_task.items():
-                scored = sorted((t for t in split.test if all(c.covers(t) for c in conditions)), key=lambda t: t.name)
+                scored = _scored_trials(split, conditions)
+                if not scored:
+                    continue
                 # A job carries only the trackers of its condition's input key.
                 fitted = {
                     method: {key: by_key[key]}

@@ -61,15 +61,16 @@ class TrialLSTM(PerTaskNetwork):
     With ``restarts`` k > 1, k networks are trained so, each from its own seed (its weights and its
     draws of the training input), and the one with the best validation score is kept; without
     validation trials there is nothing to choose by, and only the first is trained.
-    The defaults were chosen on validation trials, ``sampled_trials`` and ``restarts`` on held-out
-    development folds of the trials in no test set (README, "Learned trackers").
+    The defaults were chosen on validation trials; ``sampled_trials``, ``restarts``, ``eval_every``
+    and ``early_confidence`` on held-out development folds of the trials in no test set (README,
+    "Learned trackers").
 
     Online, the estimate is held from the end of one block to the end of the next, so it lags a
     step change by up to a block. With ``early_confidence`` p, at every frame inside a block the
     network is also fed the mean of the block's frames so far, from the state of the last complete
     block (which this does not change), and its most probable step becomes the estimate when its
-    probability is at least p; otherwise the last block's estimate holds. It only changes how a
-    trained network is run (an inference parameter, not in a saved network's key).
+    probability is at least p; otherwise the last block's estimate holds (``None``: always). It only
+    changes how a trained network is run (an inference parameter, not in a saved network's key).
 
     :meth:`input_key`: one network serves every noise level; a recognizer run trains one network
     per recognizer and kind of output (top-1 or probabilities).
@@ -92,11 +93,11 @@ class TrialLSTM(PerTaskNetwork):
         max_epochs: int = 200,
         batch_size: int = 2,
         lr: float = 3e-3,
-        eval_every: int = 5,
+        eval_every: int = 1,
         random_state: int = 0,
         sampled_trials: int = 10,
         restarts: int = 1,
-        early_confidence: float | None = None,
+        early_confidence: float | None = 0.8,
     ) -> None:
         super().__init__(fitted, hidden=hidden, layers=layers, fc=fc, random_state=random_state)
         self.rate_hz = rate_hz
@@ -112,7 +113,7 @@ class TrialLSTM(PerTaskNetwork):
         if not (isinstance(restarts, int) and restarts >= 1):
             raise DataError(f"trial-lstm: parameter 'restarts' must be an integer >= 1, got {restarts!r}")
         self.restarts = restarts
-        if early_confidence is not None and not 0.0 < early_confidence <= 1.0:
+        if early_confidence is not None and not (isinstance(early_confidence, (int, float)) and 0.0 < early_confidence <= 1.0):
             raise DataError(f"trial-lstm: parameter 'early_confidence' must lie in (0, 1] or be None, got {early_confidence!r}")
         self.early_confidence = early_confidence
         self.block = block_frames(fitted.task.fps, rate_hz)
