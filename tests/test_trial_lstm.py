@@ -73,7 +73,8 @@ def test_early_stopping_keeps_the_best_validation_score_of_the_online_tracker(nn
 def test_without_validation_trials_it_trains_the_whole_budget(nn_toy):
     task, trials = nn_toy
     tracker = TrialLSTM(fit_durations(task, trials[:8]), **TINY).fit(trials[:8])
-    assert len(tracker.history_) == 6 and tracker.steps_ == 12 and tracker.best_epoch_ is None
+    # 8 real and 10 sampled trials, a batch of 4: 5 optimiser steps per epoch.
+    assert len(tracker.history_) == 6 and tracker.steps_ == 30 and tracker.best_epoch_ is None
     assert tracker.validation_ is None
 
 
@@ -102,39 +103,42 @@ def test_recognizer_outputs_change_the_training(nn_toy):
 
 
 @pytest.mark.parametrize("soft", [False, True], ids=["top1", "probabilities"])
-def test_sampled_trials_are_added_to_every_epoch_of_a_recognizer_run_only(soft, nn_toy):
+def test_sampled_trials_are_added_to_every_epoch_of_every_run(soft, nn_toy):
     task, trials = nn_toy
     train = trials[:8]
     source = recognizer(train, soft)
-    tracker = TrialLSTM(fit_durations(task, train), **TINY, sampled_trials=4).fit(train, source=source)
-    # 8 trials a batch of 4 are 2 optimiser steps per epoch; 4 sampled trials add one more.
-    assert tracker.steps_ == 6 * 3
-    assert "sampled_trials" in tracker.training_params(source)
-    assert "sampled_trials" not in tracker.training_params(SimulatedNoise(0.3, 0))
-    assert "sampled_trials" not in TrialLSTM(fit_durations(task, train), **TINY, sampled_trials=0).training_params(source)
-
-
-def test_a_recognizer_run_adds_ten_sampled_trials_by_default_and_a_noise_run_none(nn_toy):
-    task, trials = nn_toy
-    train = trials[:8]
     fitted = fit_durations(task, train)
-    # 8 real and 10 sampled trials, a batch of 4: 5 optimiser steps per epoch; without them 2.
-    assert TrialLSTM(fitted, **TINY).fit(train, source=recognizer(train, False)).steps_ == 6 * 5
-    assert TrialLSTM(fitted, **TINY).fit(train).steps_ == 6 * 2
+    for run in (source, SimulatedNoise(0.3, 0)):
+        tracker = TrialLSTM(fitted, **TINY, sampled_trials=4).fit(train, source=run)
+        # 8 trials a batch of 4 are 2 optimiser steps per epoch; 4 sampled trials add one more.
+        assert tracker.steps_ == 6 * 3
+        assert tracker.training_params(run)["sampled_trials"] == 4
+    without = TrialLSTM(fitted, **TINY, sampled_trials=0)
+    assert without.fit(train).steps_ == 6 * 2 and "sampled_trials" not in without.training_params(source)
 
 
 @pytest.mark.parametrize("soft", [False, True], ids=["top1", "probabilities"])
-def test_sampled_trials_change_a_recognizer_run_and_leave_a_simulated_noise_run_alone(soft, nn_toy):
+def test_sampled_trials_change_the_network_of_a_recognizer_run_and_of_a_noise_run(soft, nn_toy):
     task, trials = nn_toy
     train = trials[:8]
     fitted = fit_durations(task, train)
-    source = recognizer(train, soft)
-    plain = TrialLSTM(fitted, **TINY, sampled_trials=0).fit(train, source=source)
-    sampled = TrialLSTM(fitted, **TINY, sampled_trials=4).fit(train, source=source)
-    assert not torch.equal(plain.model_.out.weight, sampled.model_.out.weight)
-    noise = TrialLSTM(fitted, **TINY).fit(train)
-    noise_sampled = TrialLSTM(fitted, **TINY, sampled_trials=4).fit(train)
-    assert torch.equal(noise.model_.out.weight, noise_sampled.model_.out.weight)
+    for run in (recognizer(train, soft), None):
+        plain = TrialLSTM(fitted, **TINY, sampled_trials=0).fit(train, source=run)
+        sampled = TrialLSTM(fitted, **TINY, sampled_trials=4).fit(train, source=run)
+        assert not torch.equal(plain.model_.out.weight, sampled.model_.out.weight)
+
+
+def test_a_noise_runs_sampled_trials_are_drawn_steps_with_simulated_noise(nn_toy):
+    task, trials = nn_toy
+    train = trials[:8]
+    sample = TrialLSTM(fit_durations(task, train), **TINY)._trial_sampler(train, {})
+    rng = np.random.default_rng(0)
+    draws = [sample(rng) for _ in range(40)]
+    assert len({len(steps) for steps, _ in draws}) > 1  # durations are drawn, not copied
+    actions = np.asarray(task.step_actions)
+    wrong = [float(np.mean(observed != actions[steps])) for steps, observed in draws]
+    # Noise at a level from U(0, noise_max) per trial: some nearly clean, some far from it.
+    assert min(wrong) < 0.1 and max(wrong) > 0.2
 
 
 @pytest.mark.parametrize("bad", [-1, 2.5])
@@ -166,7 +170,7 @@ def test_restarts_need_validation_trials_and_enter_the_key_only_above_one(nn_toy
     fitted = fit_durations(task, train)
     single = TrialLSTM(fitted, **TINY).fit(train)
     unvalidated = TrialLSTM(fitted, **TINY, restarts=3).fit(train)
-    assert unvalidated.steps_ == single.steps_ == 12  # one network: nothing to choose by
+    assert unvalidated.steps_ == single.steps_ == 30  # one network: nothing to choose by
     assert torch.equal(single.model_.out.weight, unvalidated.model_.out.weight)
     assert "restarts" not in single.training_params(SimulatedNoise(0.3, 0))
     assert TrialLSTM(fitted, **TINY, restarts=3).training_params(SimulatedNoise(0.3, 0))["restarts"] == 3

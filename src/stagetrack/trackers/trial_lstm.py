@@ -51,10 +51,10 @@ class TrialLSTM(PerTaskNetwork):
     ground-truth step) with noise at a level drawn uniformly from ``[0, noise_max]``, or, when the
     input source is a recognizer that has outputs for the trial, with probability
     ``recognizer_share`` the recognizer's own outputs of that trial (one-hot top-1 or its
-    probabilities, as the source gives them). In a run on a recognizer's outputs,
-    ``sampled_trials`` more trials join every epoch, drawn afresh from a model of the training
-    trials (:meth:`_trial_sampler`): ten real trials of a recognizer's mistakes are few to learn
-    them from, and the model draws as many as wanted. The network is scored every ``eval_every`` epochs on
+    probabilities, as the source gives them). ``sampled_trials`` more trials join every epoch,
+    drawn afresh from a model of the training trials and of their input (:meth:`_trial_sampler`):
+    ten real trials show few of the ways workers pace and skip steps, and few of a recognizer's
+    mistakes; the model draws as many as wanted. The network is scored every ``eval_every`` epochs on
     the task's validation trials (macro F1 on the recognizer's outputs in a recognizer run, else on
     simulated input at the levels of :data:`VALIDATION_NOISE`); after ``max_epochs`` epochs the
     weights of the best evaluation are kept (early stopping). Without validation trials, the last.
@@ -124,17 +124,13 @@ class TrialLSTM(PerTaskNetwork):
         return None if isinstance(source, SimulatedNoise) else source.key
 
     def unused_params(self, source: InputSource | None) -> frozenset[str]:
-        """``sampled_trials`` where no trial is sampled (at 0, and outside a run on a recognizer's outputs); ``restarts`` at 1.
+        """``sampled_trials`` at 0, ``restarts`` at 1: without them the training is as before either existed.
 
         So each enters the key of a model only where it changed the training, and every network
         trained without it keeps the key it had before the parameter existed.
         """
-        unused = set() if self._samples_trials(source) else {"sampled_trials"}
+        unused = set() if self.sampled_trials > 0 else {"sampled_trials"}
         return frozenset(unused | ({"restarts"} if self.restarts == 1 else set()))
-
-    def _samples_trials(self, source: InputSource | None) -> bool:
-        """Whether a training under ``source`` adds sampled trials: a run on a recognizer's outputs, ``sampled_trials`` > 0."""
-        return self.sampled_trials > 0 and isinstance(source, RecognizerOutputs)
 
     # -- training -----------------------------------------------------------------------------------
 
@@ -165,12 +161,11 @@ class TrialLSTM(PerTaskNetwork):
         outputs_of = {i: recognizer.observations(t) for i, t in enumerate(trials)
                       if recognizer is not None and recognizer.covers(t)}
         recognized = {i: self._block_inputs(o) for i, o in outputs_of.items()}
-        sample = self._trial_sampler(trials, outputs_of) if self._samples_trials(source) and outputs_of else None
-        n_sampled = self.sampled_trials if sample is not None else 0
+        sample = self._trial_sampler(trials, outputs_of) if self.sampled_trials > 0 else None
 
         def batches(epoch: int, k: int) -> Iterator[Batch]:
             rng = np.random.default_rng([self.random_state, epoch, k] if k else [self.random_state, epoch])
-            n = len(trials) + n_sampled
+            n = len(trials) + self.sampled_trials
             order = rng.permutation(n)
             for chunk in np.array_split(order, -(-n // self.batch_size)):
                 inputs, outputs = [], []
@@ -193,18 +188,25 @@ class TrialLSTM(PerTaskNetwork):
     def _trial_sampler(
         self, trials: list[Trial], outputs_of: dict[int, np.ndarray]
     ) -> Callable[[np.random.Generator], tuple[np.ndarray, np.ndarray]]:
-        """Draws of a trial's steps and the recognizer's outputs from a model of the training trials.
+        """Draws of a trial's steps and of its input from a model of the training trials.
 
-        For a run on a recognizer's outputs (:meth:`_samples_trials`); ``outputs_of[i]`` are its
-        outputs of training trial i. The steps of a trial are drawn from a profile calibrated on
-        the training trials (durations, skips, pauses), its most probable actions from the
-        recognizer's confusions and persistence counted on its outputs of those trials (the
-        evidence model of ``hsmm``), and, in a run on probability vectors, the vectors from the
-        recognizer's own (:class:`~stagetrack.trackers.evidence.VectorBank`).
+        The steps of a trial are drawn from a profile calibrated on the training trials
+        (durations, skips, pauses). Its input, where the run's recognizer has outputs of training
+        trials (``outputs_of[i]`` of trial i): its most probable actions from the recognizer's
+        confusions and persistence counted on those outputs (the evidence model of ``hsmm``), and,
+        in a run on probability vectors, the vectors from the recognizer's own
+        (:class:`~stagetrack.trackers.evidence.VectorBank`); else, as for a real trial, its ideal
+        actions with simulated noise at a level drawn from ``[0, noise_max]``.
         """
+        profile = calibrate(self.task, trials)
+        if not outputs_of:
+            def noisy(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+                trial = draw_trial(self.task, profile, rng, "sampled")
+                return trial.steps, add_noise(trial.ideal_actions, self.n_inputs, rng.uniform(0.0, self.noise_max), rng)
+
+            return noisy
         covered = [trials[i] for i in outputs_of]
         outputs = list(outputs_of.values())
-        profile = calibrate(self.task, trials)
         evidence = fit_evidence(self.task, covered, [top_actions(o) for o in outputs])
         bank = VectorBank.of(covered, outputs) if outputs[0].ndim == 2 else None
 
