@@ -178,8 +178,7 @@ class TrialLSTM(PerTaskNetwork):
                     if i in recognized and rng.random() < self.recognizer_share:
                         inputs.append(recognized[i])
                     else:
-                        level = rng.uniform(0.0, self.noise_max)
-                        inputs.append(self._block_inputs(add_noise(trials[i].ideal_actions, self.n_inputs, level, rng)))
+                        inputs.append(self._block_inputs(self._noisy_input(trials[i].ideal_actions, rng)))
                     outputs.append(targets[i])
                 yield padded_batch(inputs, outputs)
 
@@ -202,7 +201,7 @@ class TrialLSTM(PerTaskNetwork):
         if not outputs_of:
             def noisy(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
                 trial = draw_trial(self.task, profile, rng, "sampled")
-                return trial.steps, add_noise(trial.ideal_actions, self.n_inputs, rng.uniform(0.0, self.noise_max), rng)
+                return trial.steps, self._noisy_input(trial.ideal_actions, rng)
 
             return noisy
         covered = [trials[i] for i in outputs_of]
@@ -216,6 +215,10 @@ class TrialLSTM(PerTaskNetwork):
             return trial.steps, drawn if bank is None else bank.dress(drawn, trial.actions, rng)
 
         return sample
+
+    def _noisy_input(self, actions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """These ideal actions with simulated noise at a level drawn from ``[0, noise_max]``."""
+        return add_noise(actions, self.n_inputs, rng.uniform(0.0, self.noise_max), rng)
 
     def _block_inputs(self, observations: np.ndarray) -> np.ndarray:
         """The block means of a whole trial's observations (action indices or probability vectors)."""
