@@ -51,25 +51,26 @@ class TrialLSTM(PerTaskNetwork):
     ground-truth step) with noise at a level drawn uniformly from ``[0, noise_max]``, or, when the
     input source is a recognizer that has outputs for the trial, with probability
     ``recognizer_share`` the recognizer's own outputs of that trial (one-hot top-1 or its
-    probabilities, as the source gives them). In a run on a recognizer's outputs,
-    ``sampled_trials`` more trials join every epoch, drawn afresh from a model of the training
-    trials (:meth:`_trial_sampler`): ten real trials of a recognizer's mistakes are few to learn
-    them from, and the model draws as many as wanted. The network is scored every ``eval_every`` epochs on
+    probabilities, as the source gives them). ``sampled_trials`` more trials join every epoch,
+    drawn afresh from a model of the training trials and of their input (:meth:`_trial_sampler`):
+    ten real trials show few of the ways workers pace and skip steps, and few of a recognizer's
+    mistakes; the model draws as many as wanted. The network is scored every ``eval_every`` epochs on
     the task's validation trials (macro F1 on the recognizer's outputs in a recognizer run, else on
     simulated input at the levels of :data:`VALIDATION_NOISE`); after ``max_epochs`` epochs the
     weights of the best evaluation are kept (early stopping). Without validation trials, the last.
     With ``restarts`` k > 1, k networks are trained so, each from its own seed (its weights and its
     draws of the training input), and the one with the best validation score is kept; without
     validation trials there is nothing to choose by, and only the first is trained.
-    The defaults were chosen on validation trials, ``sampled_trials`` and ``restarts`` on held-out
-    development folds of the trials in no test set (README, "Learned trackers").
+    The defaults were chosen on validation trials; ``sampled_trials``, ``restarts``, ``eval_every``
+    and ``early_confidence`` on held-out development folds of the trials in no test set (README,
+    "Learned trackers").
 
     Online, the estimate is held from the end of one block to the end of the next, so it lags a
     step change by up to a block. With ``early_confidence`` p, at every frame inside a block the
     network is also fed the mean of the block's frames so far, from the state of the last complete
     block (which this does not change), and its most probable step becomes the estimate when its
-    probability is at least p; otherwise the last block's estimate holds. It only changes how a
-    trained network is run (an inference parameter, not in a saved network's key).
+    probability is at least p; otherwise the last block's estimate holds (``None``: always). It only
+    changes how a trained network is run (an inference parameter, not in a saved network's key).
 
     :meth:`input_key`: one network serves every noise level; a recognizer run trains one network
     per recognizer and kind of output (top-1 or probabilities).
@@ -92,11 +93,11 @@ class TrialLSTM(PerTaskNetwork):
         max_epochs: int = 200,
         batch_size: int = 2,
         lr: float = 3e-3,
-        eval_every: int = 5,
+        eval_every: int = 1,
         random_state: int = 0,
         sampled_trials: int = 10,
         restarts: int = 1,
-        early_confidence: float | None = None,
+        early_confidence: float | None = 0.8,
     ) -> None:
         super().__init__(fitted, hidden=hidden, layers=layers, fc=fc, random_state=random_state)
         self.rate_hz = rate_hz
@@ -112,7 +113,7 @@ class TrialLSTM(PerTaskNetwork):
         if not (isinstance(restarts, int) and restarts >= 1):
             raise DataError(f"trial-lstm: parameter 'restarts' must be an integer >= 1, got {restarts!r}")
         self.restarts = restarts
-        if early_confidence is not None and not 0.0 < early_confidence <= 1.0:
+        if early_confidence is not None and not (isinstance(early_confidence, (int, float)) and 0.0 < early_confidence <= 1.0):
             raise DataError(f"trial-lstm: parameter 'early_confidence' must lie in (0, 1] or be None, got {early_confidence!r}")
         self.early_confidence = early_confidence
         self.block = block_frames(fitted.task.fps, rate_hz)
@@ -123,17 +124,13 @@ class TrialLSTM(PerTaskNetwork):
         return None if isinstance(source, SimulatedNoise) else source.key
 
     def unused_params(self, source: InputSource | None) -> frozenset[str]:
-        """``sampled_trials`` where no trial is sampled (at 0, and outside a run on a recognizer's outputs); ``restarts`` at 1.
+        """``sampled_trials`` at 0, ``restarts`` at 1: without them the training is as before either existed.
 
         So each enters the key of a model only where it changed the training, and every network
         trained without it keeps the key it had before the parameter existed.
         """
-        unused = set() if self._samples_trials(source) else {"sampled_trials"}
+        unused = set() if self.sampled_trials > 0 else {"sampled_trials"}
         return frozenset(unused | ({"restarts"} if self.restarts == 1 else set()))
-
-    def _samples_trials(self, source: InputSource | None) -> bool:
-        """Whether a training under ``source`` adds sampled trials: a run on a recognizer's outputs, ``sampled_trials`` > 0."""
-        return self.sampled_trials > 0 and isinstance(source, RecognizerOutputs)
 
     # -- training -----------------------------------------------------------------------------------
 
@@ -164,12 +161,11 @@ class TrialLSTM(PerTaskNetwork):
         outputs_of = {i: recognizer.observations(t) for i, t in enumerate(trials)
                       if recognizer is not None and recognizer.covers(t)}
         recognized = {i: self._block_inputs(o) for i, o in outputs_of.items()}
-        sample = self._trial_sampler(trials, outputs_of) if self._samples_trials(source) and outputs_of else None
-        n_sampled = self.sampled_trials if sample is not None else 0
+        sample = self._trial_sampler(trials, outputs_of) if self.sampled_trials > 0 else None
 
         def batches(epoch: int, k: int) -> Iterator[Batch]:
             rng = np.random.default_rng([self.random_state, epoch, k] if k else [self.random_state, epoch])
-            n = len(trials) + n_sampled
+            n = len(trials) + self.sampled_trials
             order = rng.permutation(n)
             for chunk in np.array_split(order, -(-n // self.batch_size)):
                 inputs, outputs = [], []
@@ -182,8 +178,7 @@ class TrialLSTM(PerTaskNetwork):
                     if i in recognized and rng.random() < self.recognizer_share:
                         inputs.append(recognized[i])
                     else:
-                        level = rng.uniform(0.0, self.noise_max)
-                        inputs.append(self._block_inputs(add_noise(trials[i].ideal_actions, self.n_inputs, level, rng)))
+                        inputs.append(self._block_inputs(self._noisy_input(trials[i].ideal_actions, rng)))
                     outputs.append(targets[i])
                 yield padded_batch(inputs, outputs)
 
@@ -192,18 +187,25 @@ class TrialLSTM(PerTaskNetwork):
     def _trial_sampler(
         self, trials: list[Trial], outputs_of: dict[int, np.ndarray]
     ) -> Callable[[np.random.Generator], tuple[np.ndarray, np.ndarray]]:
-        """Draws of a trial's steps and the recognizer's outputs from a model of the training trials.
+        """Draws of a trial's steps and of its input from a model of the training trials.
 
-        For a run on a recognizer's outputs (:meth:`_samples_trials`); ``outputs_of[i]`` are its
-        outputs of training trial i. The steps of a trial are drawn from a profile calibrated on
-        the training trials (durations, skips, pauses), its most probable actions from the
-        recognizer's confusions and persistence counted on its outputs of those trials (the
-        evidence model of ``hsmm``), and, in a run on probability vectors, the vectors from the
-        recognizer's own (:class:`~stagetrack.trackers.evidence.VectorBank`).
+        The steps of a trial are drawn from a profile calibrated on the training trials
+        (durations, skips, pauses). Its input, where the run's recognizer has outputs of training
+        trials (``outputs_of[i]`` of trial i): its most probable actions from the recognizer's
+        confusions and persistence counted on those outputs (the evidence model of ``hsmm``), and,
+        in a run on probability vectors, the vectors from the recognizer's own
+        (:class:`~stagetrack.trackers.evidence.VectorBank`); else, as for a real trial, its ideal
+        actions with simulated noise at a level drawn from ``[0, noise_max]``.
         """
+        profile = calibrate(self.task, trials)
+        if not outputs_of:
+            def noisy(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+                trial = draw_trial(self.task, profile, rng, "sampled")
+                return trial.steps, self._noisy_input(trial.ideal_actions, rng)
+
+            return noisy
         covered = [trials[i] for i in outputs_of]
         outputs = list(outputs_of.values())
-        profile = calibrate(self.task, trials)
         evidence = fit_evidence(self.task, covered, [top_actions(o) for o in outputs])
         bank = VectorBank.of(covered, outputs) if outputs[0].ndim == 2 else None
 
@@ -213,6 +215,10 @@ class TrialLSTM(PerTaskNetwork):
             return trial.steps, drawn if bank is None else bank.dress(drawn, trial.actions, rng)
 
         return sample
+
+    def _noisy_input(self, actions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """These ideal actions with simulated noise at a level drawn from ``[0, noise_max]``."""
+        return add_noise(actions, self.n_inputs, rng.uniform(0.0, self.noise_max), rng)
 
     def _block_inputs(self, observations: np.ndarray) -> np.ndarray:
         """The block means of a whole trial's observations (action indices or probability vectors)."""
