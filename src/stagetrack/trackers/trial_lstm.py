@@ -190,31 +190,40 @@ class TrialLSTM(PerTaskNetwork):
         """Draws of a trial's steps and of its input from a model of the training trials.
 
         The steps of a trial are drawn from a profile calibrated on the training trials
-        (durations, skips, pauses). Its input, where the run's recognizer has outputs of training
-        trials (``outputs_of[i]`` of trial i): its most probable actions from the recognizer's
-        confusions and persistence counted on those outputs (the evidence model of ``hsmm``), and,
-        in a run on probability vectors, the vectors from the recognizer's own
-        (:class:`~stagetrack.trackers.evidence.VectorBank`); else, as for a real trial, its ideal
-        actions with simulated noise at a level drawn from ``[0, noise_max]``.
+        (durations, skips, pauses), its input as :meth:`_sampled_input` says.
         """
         profile = calibrate(self.task, trials)
-        if not outputs_of:
-            def noisy(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-                trial = draw_trial(self.task, profile, rng, "sampled")
-                return trial.steps, self._noisy_input(trial.ideal_actions, rng)
+        input_of = self._sampled_input(trials, outputs_of)
 
-            return noisy
+        def sample(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+            trial = draw_trial(self.task, profile, rng, "sampled")
+            return trial.steps, input_of(trial, rng)
+
+        return sample
+
+    def _sampled_input(
+        self, trials: list[Trial], outputs_of: dict[int, np.ndarray]
+    ) -> Callable[[Trial, np.random.Generator], np.ndarray]:
+        """How a sampled trial's input is drawn from its steps.
+
+        Where the run's recognizer has outputs of training trials (``outputs_of[i]`` of trial i):
+        its most probable actions from the recognizer's confusions and persistence counted on those
+        outputs (the evidence model of ``hsmm``), and, in a run on probability vectors, the vectors
+        from the recognizer's own (:class:`~stagetrack.trackers.evidence.VectorBank`); else, as for
+        a real trial, its ideal actions with simulated noise at a level drawn from ``[0, noise_max]``.
+        """
+        if not outputs_of:
+            return lambda trial, rng: self._noisy_input(trial.ideal_actions, rng)
         covered = [trials[i] for i in outputs_of]
         outputs = list(outputs_of.values())
         evidence = fit_evidence(self.task, covered, [top_actions(o) for o in outputs])
         bank = VectorBank.of(covered, outputs) if outputs[0].ndim == 2 else None
 
-        def sample(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-            trial = draw_trial(self.task, profile, rng, "sampled")
+        def recognized(trial: Trial, rng: np.random.Generator) -> np.ndarray:
             drawn = evidence.sample(trial.steps, rng)
-            return trial.steps, drawn if bank is None else bank.dress(drawn, trial.actions, rng)
+            return drawn if bank is None else bank.dress(drawn, trial.actions, rng)
 
-        return sample
+        return recognized
 
     def _noisy_input(self, actions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """These ideal actions with simulated noise at a level drawn from ``[0, noise_max]``."""
