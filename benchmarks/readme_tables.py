@@ -143,14 +143,17 @@ def speed(root: Path, args: list[str]) -> str:
     for method, rows in results.groupby("method", sort=False):
         by_input = rows.set_index("input")
         cells = [f"{by_input.at[kind, 'frames_per_s']:,.0f}" for kind in ("hard", "soft")]
-        cells += [_share(by_input.at[kind, "check_share"]) for kind in ("hard", "soft")]
+        cells += [_share(by_input.loc[kind]) for kind in ("hard", "soft")]
         label = method if tracker_class(method).online else f"{method} (offline, whole trial)"
         lines.append(f"| {label} | {' | '.join(cells)} |")
     return "\n".join(lines) + "\n"
 
 
-def _share(value: float) -> str:
-    return "–" if pd.isna(value) else f"{100 * value:.1f} %"
+def _share(row: pd.Series) -> str:
+    """The check's share of an update over all rounds, and its range over single rounds."""
+    if pd.isna(row["check_share"]):
+        return "–"
+    return f"{100 * row['check_share']:.1f} % ({100 * row['check_share_min']:.1f} to {100 * row['check_share_max']:.1f})"
 
 
 def inspect(root: Path, args: list[str]) -> str:

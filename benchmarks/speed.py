@@ -11,7 +11,8 @@ What the per-frame input check of ``update`` costs: two copies of each online tr
 one as it is and one with the check bypassed (the protocol's ``_observation`` replaced by the
 identity; for the rule trackers, which check inline, ``_observe`` replaced by the same run
 counting without the checks), both running every trial in turn, in alternating order, over
-``--repeats`` rounds; the check's share is ``1 - unchecked time / checked time``. Both are copies because a copy
+``--repeats`` rounds; the check's share is ``1 - unchecked time / checked time`` over all rounds,
+with its smallest and largest value in a single round (how far the machine's noise moves it). Both are copies because a copy
 runs up to 1.5x faster than a tracker that was built and fitted in place (Python lays out its
 attributes anew), which would swamp the check. A bypass is used only if it follows a trial exactly as the
 tracker does and no longer rejects an out-of-range action; otherwise the share is reported as
@@ -156,19 +157,22 @@ def timed(tracker: Tracker, inputs: dict[str, list], repeats: int) -> list[dict]
         pair = with_and_without_check(tracker, observations[0]) if tracker.online else None
         if pair is None:
             rate = max(frames_per_second(tracker, observations) for _ in range(repeats))
-            rows.append({"method": tracker.name, "input": kind, "frames_per_s": rate,
-                         "unchecked_frames_per_s": float("nan"), "check_share": float("nan")})
+            rows.append({"method": tracker.name, "input": kind, "frames_per_s": rate, "unchecked_frames_per_s": float("nan"),
+                         "check_share": float("nan"), "check_share_min": float("nan"), "check_share_max": float("nan")})
             continue
-        spent = [0.0, 0.0]
+        spent = np.zeros((repeats, 2))
         for round_ in range(repeats):
             for i, trial in enumerate(observations):
                 # Both copies run each trial in turn, in alternating order, so that a change of the
                 # machine's load between two timings falls on both alike.
                 for which in (0, 1) if (i + round_) % 2 == 0 else (1, 0):
-                    spent[which] += cpu_seconds(pair[which], trial)
+                    spent[round_, which] += cpu_seconds(pair[which], trial)
+        checked, unchecked = spent.sum(axis=0)
+        round_shares = 1 - spent[:, 1] / spent[:, 0]
         frames = repeats * sum(len(o) for o in observations)
-        rows.append({"method": tracker.name, "input": kind, "frames_per_s": frames / spent[0],
-                     "unchecked_frames_per_s": frames / spent[1], "check_share": 1 - spent[1] / spent[0]})
+        rows.append({"method": tracker.name, "input": kind, "frames_per_s": frames / checked,
+                     "unchecked_frames_per_s": frames / unchecked, "check_share": 1 - unchecked / checked,
+                     "check_share_min": round_shares.min(), "check_share_max": round_shares.max()})
     return rows
 
 
@@ -210,7 +214,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{task.name}: {args.frames} frames, {task.n_steps} steps, {task.n_actions} actions, one thread\n")
     print("| method | input | frames/s | input check |\n| --- | --- | ---: | ---: |")
     for row in rows:
-        share = "–" if row["check_share"] != row["check_share"] else f"{100 * row['check_share']:.1f} %"
+        share = "–" if row["check_share"] != row["check_share"] else (
+            f"{100 * row['check_share']:.1f} % ({100 * row['check_share_min']:.1f} to {100 * row['check_share_max']:.1f})"
+        )
         print(f"| {row['method']} | {row['input']} | {row['frames_per_s']:,.0f} | {share} |")
     for note in notes:
         print(f"\n- {note}")
