@@ -45,6 +45,8 @@ from stagetrack.trackers.baseline import CONFIRMING_FRAMES, _RuleTracker
 from stagetrack.trial import Trial, make_trial
 
 NOISE_LEVEL = 0.1
+# The columns of a tracker whose check cannot be bypassed (an offline one): missing, not free.
+NOT_CHECKED = dict.fromkeys(("unchecked_frames_per_s", "check_share", "check_share_min", "check_share_max"), float("nan"))
 N_TRAINING_TRIALS = 5
 # Speed does not depend on how well a network learned: one epoch is enough to time it.
 FIT_PARAMS = {
@@ -157,8 +159,7 @@ def timed(tracker: Tracker, inputs: dict[str, list], repeats: int) -> list[dict]
         pair = with_and_without_check(tracker, observations[0]) if tracker.online else None
         if pair is None:
             rate = max(frames_per_second(tracker, observations) for _ in range(repeats))
-            rows.append({"method": tracker.name, "input": kind, "frames_per_s": rate, "unchecked_frames_per_s": float("nan"),
-                         "check_share": float("nan"), "check_share_min": float("nan"), "check_share_max": float("nan")})
+            rows.append({"method": tracker.name, "input": kind, "frames_per_s": rate, **NOT_CHECKED})
             continue
         spent = np.zeros((repeats, 2))
         for round_ in range(repeats):
