@@ -42,28 +42,35 @@ PARAMS = {
 OBSERVATIONS = add_noise(TEST_TRIAL.ideal_actions, TASK.n_actions, 0.1, np.random.default_rng(1))
 
 
-def online_tracker(name: str):
-    """A fitted tracker of method ``name``, or a skip when it is offline or its module cannot load here."""
-    module = TRACKERS[name].split(":")[0]
+def _online(name: str) -> bool:
+    """Whether method ``name`` decodes causally; a tracker whose module needs torch counts as online."""
     try:
-        cls = tracker_class(name)
+        return tracker_class(name).online
+    except ModuleNotFoundError as error:
+        if error.name != "torch":
+            raise
+        return True
+
+
+# The protocol is the online trackers' (hmm-viterbi, offline, is tested in test_hmm.py).
+ONLINE = [name for name in sorted(TRACKERS) if _online(name)]
+
+
+def online_tracker(name: str):
+    """A fitted tracker of method ``name``, or a skip when it needs torch and torch is not installed."""
+    try:
+        tracker = make_tracker(name, FITTED, **PARAMS.get(name, {})).fit(TRIALS[:4])
     except ModuleNotFoundError as error:
         if error.name == "torch":
             pytest.importorskip("torch")
-        if error.name == module:
-            pytest.skip(f"{module} is not written yet")
         raise
-    if not cls.online:
-        pytest.skip(f"{name} is an offline reference decoder")
-    tracker = make_tracker(name, FITTED, **PARAMS.get(name, {})).fit(TRIALS[:4])
     if name in SHARPENED:
         sharpen(tracker)
     return tracker
 
 
-
 # Module scope: trackers that learn are fitted once; every test starts its runs from a reset.
-@pytest.fixture(scope="module", params=sorted(TRACKERS))
+@pytest.fixture(scope="module", params=ONLINE)
 def tracker(request):
     return online_tracker(request.param)
 
