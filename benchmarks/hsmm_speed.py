@@ -29,7 +29,7 @@ from speed import NOISE_LEVEL, frames_per_second, long_input, soft_observations
 from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
 from stagetrack.durations import fit_durations
 from stagetrack.observations import RecognizerOutputs, add_noise
-from stagetrack.run_folder import script_command, write_measurements
+from stagetrack.run_folder import RunStart, script_command, write_measurements
 from stagetrack.trackers import make_tracker
 from stagetrack.trackers.hsmm import StreamBank
 
@@ -86,6 +86,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> None:
     """Time one stream and each bank size, hard and soft, and print the table."""
+    started = RunStart.now()
     args = parse_args(argv)
     rng = np.random.default_rng(args.seed)
     trials = synthetic_trials(builtin_profiles()[args.task], N_TRAINING_TRIALS, args.seed)
@@ -113,7 +114,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"\ncommand: {command}")
     if args.out is not None:
         write_measurements(
-            args.out, rows, command, [SYNTHETIC_NOTE], task=task.name, steps=task.n_steps,
+            args.out, rows, command, [SYNTHETIC_NOTE], started, task=task.name, steps=task.n_steps,
             states=tracker.chain_.n_states, actions=task.n_actions, frames=args.frames, bank_frames=args.bank_frames,
             streams=args.streams, threads=1, seed=args.seed,
         )

@@ -42,7 +42,7 @@ from stagetrack.errors import DataError
 from stagetrack.live.config import ZenohSettings
 from stagetrack.live.replay import wait_for_subscriber
 from stagetrack.observations import SimulatedNoise
-from stagetrack.run_folder import script_command, write_measurements
+from stagetrack.run_folder import RunStart, script_command, write_measurements
 from stagetrack.trackers import make_tracker
 
 TASK = "ha4m_gear_train"
@@ -295,6 +295,7 @@ def main() -> None:
     parser.add_argument("--find-max", action="store_true", help="search the largest station count per tracker")
     parser.add_argument("--probe-duration", type=float, default=10.0, help="seconds per run of --find-max")
     parser.add_argument("--out", type=Path, help="run folder to write results.csv and config.json to")
+    started = RunStart.now()
     args = parser.parse_args()
     command = script_command(__file__, sys.argv[1:])
     print(f"$ {command}")
@@ -322,7 +323,7 @@ def main() -> None:
         if args.find_max:
             notes.append(f"largest station count at {args.rate:g} obs/s per station with p99 <= {P99_TARGET_MS:g} ms, "
                          f"none lost and the sending's pace kept ({args.probe_duration:g} s probes)")
-        write_measurements(args.out, rows, command, notes, task=TASK, rate_per_station=args.rate,
+        write_measurements(args.out, rows, command, notes, started, task=TASK, rate_per_station=args.rate,
                            find_max=args.find_max, p99_target_ms=P99_TARGET_MS, runs=runs)
 
 

@@ -92,9 +92,9 @@ def paper(root: Path, args: list[str]) -> str:
 
 
 def timing(root: Path, args: list[str]) -> str:
-    """Each run's command, networks trained, worker processes, wall time and the machine's load when it started."""
+    """Each run's command, networks trained, worker processes, wall time and the machine's load at its start and end."""
     lines = [
-        "| command | networks trained | workers | wall time | worker CPU s: fitting / scoring / figures | load (1 min) at start |",
+        "| command | networks trained | workers | wall time | worker CPU s: fitting / scoring / figures | load (1 min): start / end |",
         "| --- | ---: | ---: | ---: | ---: | ---: |",
     ]
     for run in args:
@@ -102,10 +102,12 @@ def timing(root: Path, args: list[str]) -> str:
         timed = meta.get("timing") or {}
         if timed.get("elapsed_s") is None:
             raise SystemExit(f"{run}/config.json: no wall time recorded (rerun it with this stagetrack)")
-        load = timed.get("load_average_1min")
+        # Runs older than the reading at the start have only the one taken as their folder was written.
+        loads = " / ".join("–" if load is None else f"{load:.1f}" for load in
+                           (timed.get("load_average_1min_at_start"), timed.get("load_average_1min")))
         lines.append(
             f"| `{meta['command']}` | {_networks_trained(meta['notes'])} | {timed['workers']} | "
-            f"{_duration(timed['elapsed_s'])} | {_cpu(timed.get('cpu_s'))} | {'–' if load is None else f'{load:.1f}'} |"
+            f"{_duration(timed['elapsed_s'])} | {_cpu(timed.get('cpu_s'))} | {loads} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -38,7 +38,7 @@ from threadpoolctl import threadpool_limits
 from stagetrack.durations import fit_durations
 from stagetrack.errors import DataError
 from stagetrack.observations import add_noise
-from stagetrack.run_folder import script_command, write_measurements
+from stagetrack.run_folder import RunStart, script_command, write_measurements
 from stagetrack.task import Task, load_task
 from stagetrack.trackers import TRACKERS, Tracker, make_tracker
 from stagetrack.trackers.baseline import CONFIRMING_FRAMES, _RuleTracker
@@ -191,6 +191,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> None:
     """Time every requested method and print the table, the notes and the command line."""
+    started = RunStart.now()
     args = parse_args(argv)
     rng = np.random.default_rng(args.seed)
     task = load_task(args.task)
@@ -223,7 +224,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"\n- {note}")
     print(f"\ncommand: {command}")
     if args.out is not None:
-        write_measurements(args.out, rows, command, notes, task=task.name, frames=args.frames, repeats=args.repeats)
+        write_measurements(args.out, rows, command, notes, started, task=task.name, frames=args.frames, repeats=args.repeats)
 
 if __name__ == "__main__":
     main()

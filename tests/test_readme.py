@@ -3,7 +3,10 @@ targets, and every table and figure it quotes is what benchmarks/readme_tables.p
 run folders kept in docs/runs/."""
 
 import importlib.util
+import json
 import re
+import shutil
+import time
 from pathlib import Path
 
 import pytest
@@ -104,8 +107,6 @@ def test_keep_copies_only_the_small_files_and_check_finds_a_stale_region(tmp_pat
 
 @pytest.fixture
 def per_trial_run(tmp_path):
-    import json
-
     from stagetrack.config import load_config
     from stagetrack.experiments import run_benchmark
     from stagetrack.reports import summarise
@@ -125,14 +126,32 @@ def hsmm_run(tmp_path_factory):
     """A tiny synthetic run of a paper method, the offline reference, hsmm and a variant, written as a run folder."""
     from stagetrack.config import load_config
     from stagetrack.experiments import run_benchmark
-    from stagetrack.run_folder import write_run
+    from stagetrack.run_folder import RunStart, write_run
 
     out = tmp_path_factory.mktemp("runs") / "hsmm"
     config = load_config(
         None, methods=["baseline", "hmm-viterbi", "hsmm", "hsmm[skips=false]"], noise=[0.0, 0.3], seeds=1,
         tasks=["lack_side_table", "lack_tv_bench"], synthetic_trials=5, n_jobs=1, out=out,
     )
-    return write_run(run_benchmark(config, progress=False), config, "stagetrack bench noise --tiny")
+    # A start two seconds back with a load no host reports: the reading kept must be this one.
+    started = RunStart(time.monotonic() - 2.0, 12.5)
+    return write_run(run_benchmark(config, progress=False), config, "stagetrack bench noise --tiny", started)
+
+
+def test_timing_gives_the_load_at_the_start_of_a_run_and_as_its_folder_was_written(hsmm_run):
+    timing = readme_tables.read_meta(hsmm_run)["timing"]
+    assert timing["load_average_1min_at_start"] == 12.5 and timing["elapsed_s"] >= 2.0
+    row = readme_tables.timing(hsmm_run.parent, [hsmm_run.name]).splitlines()[2]
+    at_end = "–" if timing["load_average_1min"] is None else f"{timing['load_average_1min']:.1f}"
+    assert row.endswith(f"| 12.5 / {at_end} |")
+    # A run kept before the start was read has only the load as its folder was written.
+    older = hsmm_run.parent / "older"
+    shutil.copytree(hsmm_run, older)
+    meta = readme_tables.read_meta(older)
+    del meta["timing"]["load_average_1min_at_start"]
+    meta["timing"]["load_average_1min"] = 2.94
+    (older / "config.json").write_text(json.dumps(meta))
+    assert readme_tables.timing(hsmm_run.parent, ["older"]).splitlines()[2].endswith("| – / 2.9 |")
 
 
 def test_versus_gives_the_error_ratio_against_the_best_online_paper_method(hsmm_run):

@@ -44,10 +44,28 @@ def test_class_probabilities_are_conditioned_on_the_task_or_their_outside_classe
     np.testing.assert_allclose(task.action_probabilities(probs, "null"), [[0.6, 0, 0.3, 0.1], [1, 0, 0, 0], [0, 0.25, 0, 0.75]])
 
 
+def test_one_frames_class_probabilities_give_one_vector_that_a_tracker_takes():
+    from stagetrack.durations import fit_durations
+    from stagetrack.trackers import make_tracker
+    from stagetrack.trial import make_trial
+
+    task = load_task("lack_side_table")
+    frame = np.zeros(33)
+    frame[[0, 5, 21, 31]] = [0.1, 0.5, 0.3, 0.1]
+    vector = task.action_probabilities(frame)
+    np.testing.assert_allclose(vector, [0.2, 0, 0.6, 0.2])
+    np.testing.assert_array_equal(vector, task.action_probabilities(frame[None])[0])
+    trial = make_trial(task, "scripted", np.repeat([0, 2, 3, 2, 3, 2, 3, 2, 3, 1, 0], 30), task.fps)
+    tracker = make_tracker("hmm", fit_durations(task, [trial]))
+    tracker.reset()
+    assert tracker.update(vector) == 0
+
+
 @pytest.mark.parametrize(
     ("probs", "outside", "message"),
     [
-        (np.ones((2, 20)), "drop", r"where: expected \(frames, n_classes\) probabilities with a column for class id 31"),
+        (np.ones((2, 20)), "drop", r"where: expected \(n_classes,\) or \(frames, n_classes\) probabilities with a column for class id 31"),
+        (np.ones((2, 3, 33)), "drop", r"got shape \(2, 3, 33\)"),
         (np.full((2, 33), np.nan), "drop", r"where: expected finite, non-negative probabilities"),
         (np.ones((2, 33)), "keep", r"where: classes outside the task must be one of drop, null, got 'keep'"),
     ],

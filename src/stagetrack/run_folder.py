@@ -29,6 +29,7 @@ import sys
 import time
 from importlib import metadata
 from pathlib import Path
+from typing import NamedTuple
 
 import pandas as pd
 from joblib import Parallel, delayed
@@ -54,17 +55,34 @@ from stagetrack.reports.tables import condition_title, method_label
 VERSIONED_PACKAGES = ("stagetrack", "numpy", "scipy", "scikit-learn", "hmmlearn", "pandas", "torch")
 
 
-def write_measurements(out: Path, rows: list[dict] | pd.DataFrame, command: str, notes: list[str] = (), **meta) -> Path:
+class RunStart(NamedTuple):
+    """When a command began (a :func:`time.monotonic` reading) and the machine's 1-minute load then."""
+
+    monotonic: float
+    load_average_1min: float | None
+
+    @classmethod
+    def now(cls) -> RunStart:
+        """The reading at this moment: taken before any work, so the load is other work's, not the run's."""
+        return cls(time.monotonic(), load_average())
+
+
+def write_measurements(
+    out: Path, rows: list[dict] | pd.DataFrame, command: str, notes: list[str] = (), started: RunStart | None = None,
+    **meta,
+) -> Path:
     """Write a benchmark script's measurements as a small run folder: ``results.csv`` and ``config.json``.
 
     ``command`` reruns the script from the repository root; ``config.json`` also records ``notes``,
-    package versions, the cores and the machine's load, and any other ``meta``. This is the format
-    ``benchmarks/readme_tables.py`` renders into the README.
+    package versions, the cores, the machine's load when the script ``started`` (if given) and as
+    the folder is written (the script's own processes included), and any other ``meta``. This is
+    the format ``benchmarks/readme_tables.py`` renders into the README.
     """
     out.mkdir(parents=True, exist_ok=True)
     pd.DataFrame(rows).to_csv(out / "results.csv", index=False)
+    at_start = {} if started is None else {"load_average_1min_at_start": started.load_average_1min}
     record = {"command": command, "notes": list(notes), "versions": package_versions(), "cpu_count": os.cpu_count(),
-              "load_average_1min": load_average(), **meta}
+              **at_start, "load_average_1min": load_average(), **meta}
     (out / "config.json").write_text(json.dumps(record, indent=2, default=str) + "\n")
     return out
 
@@ -121,16 +139,17 @@ SYNTHETIC_BANNER = (
 
 
 def write_run(
-    result: BenchResult, config: BenchConfig, command: str, started: float | None = None,
+    result: BenchResult, config: BenchConfig, command: str, started: RunStart | None = None,
     progress: Progress | None = None,
 ) -> Path:
     """Write every output of a run into ``config.out`` and return that folder; ``progress`` shows the figures drawn.
 
-    ``started`` (a :func:`time.monotonic` reading) is when the command began; ``config.json`` then
-    records the wall time up to the written folder, the workers, the machine's load at the start
-    and the CPU seconds of each phase (:attr:`BenchResult.cpu_s`).
+    ``started`` is when the command began; ``config.json`` then records the wall time up to the
+    written folder, the workers, the machine's load when the command began and when the folder is
+    written (the latter includes the run's own workers), and the CPU seconds of each phase
+    (:attr:`BenchResult.cpu_s`).
     """
-    load_at_start = load_average()
+    load_at_end = load_average()
     out = config.out
     (out / "confusion").mkdir(parents=True, exist_ok=True)
     (out / "examples").mkdir(exist_ok=True)
@@ -151,14 +170,17 @@ def write_run(
     (out / "report.md").write_text(_report(config, command, result.notes, table, segments, figures, sections))
     meta = {"command": command, "config": config.model_dump(mode="json"), "versions": package_versions(),
             "notes": result.notes,
-            "timing": _timing(started, config, load_at_start) | {"cpu_s": result.cpu_s | {"figures": figures_cpu_s}}}
+            "timing": _timing(started, config, load_at_end) | {"cpu_s": result.cpu_s | {"figures": figures_cpu_s}}}
     (out / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
     return out
 
 
-def _timing(started: float | None, config: BenchConfig, load: float | None) -> dict:
-    elapsed = None if started is None else round(time.monotonic() - started, 1)
-    return {"elapsed_s": elapsed, "workers": config.n_jobs, "cpu_count": os.cpu_count(), "load_average_1min": load}
+def _timing(started: RunStart | None, config: BenchConfig, load_at_end: float | None) -> dict:
+    """Wall time, workers and cores; ``load_average_1min`` is the load when the folder is written."""
+    elapsed = None if started is None else round(time.monotonic() - started.monotonic, 1)
+    return {"elapsed_s": elapsed, "workers": config.n_jobs, "cpu_count": os.cpu_count(),
+            "load_average_1min_at_start": None if started is None else started.load_average_1min,
+            "load_average_1min": load_at_end}
 
 
 def _plots(

@@ -113,7 +113,8 @@ class Task(BaseModel):
         self, class_probs: np.ndarray, outside: OutsideClasses = "drop", where: str = "class probabilities"
     ) -> np.ndarray:
         """A recognizer's probabilities over its dataset's classes ``(frames, n_classes)`` as
-        probabilities of the task's actions ``(frames, n_actions)``, rows summing to 1.
+        probabilities of the task's actions ``(frames, n_actions)``, rows summing to 1; one frame's
+        vector ``(n_classes,)`` gives one vector ``(n_actions,)``, for :meth:`Tracker.update`.
 
         ``outside="drop"`` leaves the classes outside the task out: the vector is conditioned on the
         task's classes, so null is the recognizer's own null class, and a frame with all its mass
@@ -128,9 +129,11 @@ class Task(BaseModel):
         if outside not in OUTSIDE_CLASSES:
             raise DataError(f"{where}: classes outside the task must be one of {', '.join(OUTSIDE_CLASSES)}, got {outside!r}")
         probs = np.asarray(class_probs, dtype=np.float64)
+        if probs.ndim == 1:
+            return self.action_probabilities(probs[None], outside, where)[0]
         if probs.ndim != 2 or probs.shape[1] <= max(self.action_ids):
             raise DataError(
-                f"{where}: expected (frames, n_classes) probabilities with a column for class id "
+                f"{where}: expected (n_classes,) or (frames, n_classes) probabilities with a column for class id "
                 f"{max(self.action_ids)} of task {self.name!r}, got shape {probs.shape}"
             )
         if not np.isfinite(probs).all() or (probs < 0).any() or (probs.sum(axis=1) <= 0).any():

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -37,9 +36,9 @@ def _bench(kind: str, config_file: Optional[Path], **options) -> Path:
     from stagetrack.config import load_config
     from stagetrack.experiments import run_benchmark
     from stagetrack.progress import Progress
-    from stagetrack.run_folder import write_run
+    from stagetrack.run_folder import RunStart, write_run
 
-    started = time.monotonic()
+    started = RunStart.now()
     config = load_config(config_file, kind=kind, **options)
     if config.data is None:
         console.print(
