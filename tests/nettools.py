@@ -1,17 +1,23 @@
 """Test helpers for the neural trackers."""
 
-#: The networks whose sharpened outputs change step on a toy trial (action-lstm's chain does not).
-SHARPENED = ("task-lstm", "trial-lstm")
+#: The trackers whose networks :func:`randomize` redraws.
+NEURAL = ("task-lstm", "action-lstm", "trial-lstm")
+#: How many times a tracker of the protocol tests must change step on its test input: a check of
+#: state, causality or input forms on a tracker that never changes step would pass whatever it did.
+MIN_STEP_CHANGES = 5
 
 
-def sharpen(tracker) -> None:
-    """Scale a barely trained network's output weights, so that its step follows its hidden state.
+def randomize(tracker, scale: float = 3.0) -> None:
+    """Draw every weight of a fitted network anew, seeded, from N(0, scale²), so that its step follows its input.
 
-    Trained for a moment, the networks give one step on every frame, and a check of state,
-    causality or input forms would then pass whatever the tracker did; sharpened, they change step.
+    Trained for a moment, the networks give one step on every frame (their hidden state saturates),
+    so that their step says nothing of what the protocol tests check; with large random weights it
+    changes many times on a toy trial. For tests of the protocol only, never of accuracy.
     """
     import torch
 
+    generator = torch.Generator().manual_seed(0)
     with torch.no_grad():
-        tracker.model_.out.weight.mul_(100.0)
+        for parameter in tracker.model_.parameters():
+            parameter.copy_(torch.randn(parameter.shape, generator=generator) * scale)
     tracker._use(tracker.model_)

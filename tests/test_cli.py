@@ -6,6 +6,7 @@ import pytest
 from typer.testing import CliRunner
 
 from stagetrack.cli import app
+from stagetrack.config import BenchConfig
 
 
 def run(*args):
@@ -50,9 +51,9 @@ def test_a_bad_config_file_names_the_file_and_field(tmp_path):
     path.write_text("seeds: 0\ncolour: red\n")
     result = run("bench", "noise", "--config", path, "--out", tmp_path)
     assert result.exit_code == 2
+    options = ", ".join(BenchConfig.model_fields)
     assert result.output.strip() == (
-        f"error: {path}: seeds must be ≥ 1 (got 0); {path}: colour: unknown option (expected some of "
-        + result.output.split("(expected some of ")[1].strip()
+        f"error: {path}: seeds must be ≥ 1 (got 0); {path}: colour: unknown option (expected some of {options})"
     )
 
 
@@ -69,15 +70,31 @@ def test_a_bad_config_file_names_the_file_and_field(tmp_path):
     ],
 )
 def test_help_shows_every_default(command, defaults):
-    result = CliRunner().invoke(app, [*command, "--help"], terminal_width=200)
-    assert result.exit_code == 0
-    text = re.sub(r"\s+", " ", result.output)
+    helps = option_help(command)
     for flag, default in defaults.items():
-        assert re.search(rf"{re.escape(flag)}\b.*?\[default: \(?{re.escape(default)}", text), (flag, default)
+        assert re.search(rf"\[default: \(?{re.escape(default)}", helps[flag]), (flag, default, helps[flag])
     # Every option but --help says its default (or is required).
-    options = [line for line in result.output.splitlines() if re.match(r"\W*--[a-z]", line.strip("│ "))]
-    for i, line in enumerate(options):
-        flag = re.search(r"--[a-z-]+", line).group()
+    for flag, text in helps.items():
         if flag != "--help":
-            block = result.output.split(flag, 1)[1].split("\n--", 1)[0]
-            assert "default" in block or "required" in block, flag
+            assert "[default:" in text or "[required]" in text, (flag, text)
+
+
+def option_help(command: list[str]) -> dict[str, str]:
+    """Each option's own text in ``command --help`` (its lines of the options box, joined): flag -> text."""
+    result = CliRunner().invoke(app, [*command, "--help"])
+    assert result.exit_code == 0, result.output
+    helps: dict[str, str] = {}
+    flag = None
+    for line in result.output.splitlines():
+        if not line.lstrip().startswith("│"):
+            flag = None  # outside a box (its top and bottom edges included)
+            continue
+        body = line.strip().strip("│").strip()
+        start = re.match(r"(?:\*\s+)?(--[a-z][a-z-]*)", body)
+        if start:
+            flag = start.group(1)
+            helps[flag] = body
+        elif flag is not None:
+            helps[flag] += " " + body
+    assert helps, result.output
+    return {flag: re.sub(r"\s+", " ", text) for flag, text in helps.items()}

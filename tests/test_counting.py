@@ -62,6 +62,10 @@ def test_windows_from_a_zero_state_cannot_count(legs):
     params = SMALL | {"epochs": 10, "min_steps": 0, "lr": 2e-2, "batch_size": 64}
     tracker = make_tracker("task-lstm", fitted, **params).fit(train, validation)
     assert accuracy(tracker, test) < 0.65
+    # What a window shows it learns: the action of the true step, on most frames. What it misses is which leg.
+    actions = np.asarray(LEGS.step_actions)
+    predicted = np.concatenate([actions[tracker.predict(t.ideal_actions)] for t in test])
+    assert np.mean(predicted == np.concatenate([actions[t.steps] for t in test])) > 0.8
 
 
 def counts(tracker, test) -> bool:

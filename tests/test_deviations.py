@@ -1,3 +1,5 @@
+import itertools
+
 import numpy as np
 import pytest
 
@@ -50,15 +52,23 @@ def test_format_names_tasks_counts_and_untracked_videos():
 
 
 @pytest.mark.realdata
+def runs_follow_the_script(trial) -> bool:
+    """Independently of the alignment: the trial's runs of non-null actions, in order, are its
+    task's step actions (null left out, a step that repeats the previous step's action merged)."""
+    script = [action for action, _ in itertools.groupby(a for a in trial.task.step_actions if a != NULL)]
+    return [action for action, _ in itertools.groupby(trial.actions) if action != NULL] == script
+
+
 def test_real_trials_following_the_script(shared_data):
-    report = {task.task: task for task in deviation_report(load_dataset(shared_data))}
+    trials = load_dataset(shared_data)
+    report = {task.task: task for task in deviation_report(trials)}
     following = {name: (task.n_following, task.n_trials) for name, task in report.items()}
     assert following == {
-        "ha4m_gear_train": (3, 3),
-        "lack_coffee_table": (8, 14),
-        "lack_side_table": (7, 15),
-        "lack_tv_bench": (11, 15),
+        name: (sum(runs_follow_the_script(t) for t in trials if t.task.name == name), sum(t.task.name == name for t in trials))
+        for name in report
     }
+    assert set(report) == {"ha4m_gear_train", "lack_coffee_table", "lack_side_table", "lack_tv_bench"}
+    assert 0 < sum(task.n_following for task in report.values()) < len(trials)  # some follow, some deviate
     assert report["ha4m_gear_train"].mean_length_s == pytest.approx((2427 + 2655 + 2669) / 3 / 30)
     for task in report.values():
         assert sum(task.tally.values()) == sum(len(d.skipped) + len(d.extra) for d in task.deviating)

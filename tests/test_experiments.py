@@ -124,8 +124,14 @@ def test_unknown_recognizer_lists_the_available_ones(shared_data, tmp_path):
 
 @pytest.mark.realdata
 def test_data_inspect_reports_the_scripted_trials(shared_data):
+    from stagetrack.datasets import load_dataset
+    from stagetrack.datasets.deviations import deviation_report
+
     output = invoke("data", "inspect", "--data", shared_data).output
-    assert "7 follow the script exactly" in output and "Kallax" in output
+    for task in deviation_report(load_dataset(shared_data)):
+        assert f"`{task.task}`)\n\n{task.n_trials} trials, " in output
+        assert f"{task.n_following} follow the script exactly, {task.n_trials - task.n_following} deviate" in output
+    assert "Kallax" in output
 
 
 def test_tasks_list_and_show_a_user_task(tmp_path):

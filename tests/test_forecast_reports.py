@@ -57,9 +57,14 @@ def test_the_ablation_table_compares_every_variant_with_the_full_model(run):
     summary = pd.read_csv(run / "results.csv")
     assert lag_variants(summary) == {"hsmm": 0.0, "hsmm[lag_s=0.5]": 0.5, "hsmm[lag_s=1]": 1.0}
     table = ablation_table(summary)
-    full = summary.query("method == 'hsmm' and condition == 0.3")["f1"].iloc[0]
-    geometric = summary.query("method == 'hsmm[durations=geometric,skips=false]' and condition == 0.3")["f1"].iloc[0]
-    assert f"| hsmm[durations=geometric,skips=false] | {geometric:.1f} | {geometric:.1f} | {geometric - full:+.1f} |" in table
+    variants = [m for m in csv_list(METHODS) if m.startswith("hsmm[")]
+    for condition in (0.0, 0.3):
+        f1 = summary[summary["condition"] == condition].set_index("method")["f1"]
+        # One task: its column and the average are the same number.
+        assert f"| hsmm | {f1['hsmm']:.1f} | {f1['hsmm']:.1f} |  |" in table
+        for variant in variants:
+            assert f"| {variant} | {f1[variant]:.1f} | {f1[variant]:.1f} | {f1[variant] - f1['hsmm']:+.1f} |" in table, variant
+    assert table.count("\n") == 1 + 2 * (1 + len(variants))  # header, rule, and a row per method and condition
     assert ablation_table(summary[summary["method"] == "baseline"]) is None
 
 

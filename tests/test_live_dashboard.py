@@ -53,7 +53,8 @@ def test_dashboard_shows_steps_confidence_time_left_and_recent_actions(browser, 
         replay(session, "cell_1", recording, speed=0, frames=1400)
         replay(session, "cell_2", recording, speed=0, frames=800)
         states = wait_for_states(session, ["cell_1", "cell_2"], timeout_s=5)
-        wait_until(lambda: states["cell_1"].frame == 1399 or not states.update(wait_for_states(session, ["cell_1"], 1)),
+        # dict.update returns None: the lambda asks again, then reads the frame.
+        wait_until(lambda: states.update(wait_for_states(session, ["cell_1"], 1)) or states["cell_1"].frame == 1399,
                    what="cell_1 at frame 1399")
         page = browser.new_page(viewport={"width": 1280, "height": 900})
         page.goto(f"http://{web}/")

@@ -124,7 +124,10 @@ def test_silent_station_is_reported_stale_and_fresh_again(synthetic_side_table):
         publisher.put(json.dumps({"timestamp": time.time(), "frame": 0, "action": 0}))
         wait_until(lambda: log.has("s1", 0, "change"), what="the first state")
         wait_until(lambda: log.of("s1", "stale"), what="a stale state")
-        assert all(s.stale for s in log.of("s1", "rate") if s.seq > log.of("s1", "stale")[0].seq)
+        stale_seq = log.of("s1", "stale")[0].seq
+        # Rate states go on while the station is silent (20 Hz): wait for a few, then check them.
+        wait_until(lambda: len([s for s in log.of("s1", "rate") if s.seq > stale_seq]) >= 3, what="rate states after the stale one")
+        assert all(s.stale for s in log.of("s1", "rate") if s.seq > stale_seq)
         publisher.put(json.dumps({"timestamp": time.time(), "frame": 1, "action": 0}))
         wait_until(lambda: log.has("s1", 1, "change"), what="the state after the pause")
         assert not log.of("s1", "change")[-1].stale

@@ -9,7 +9,7 @@ import pytest
 pytestmark = pytest.mark.nn
 torch = pytest.importorskip("torch")
 
-from nettools import SHARPENED, sharpen  # noqa: E402
+from nettools import MIN_STEP_CHANGES, randomize  # noqa: E402
 from stagetrack.durations import fit_durations  # noqa: E402
 from stagetrack.errors import DataError  # noqa: E402
 from stagetrack.observations import add_noise  # noqa: E402
@@ -49,8 +49,9 @@ def tracker(request, toy):
     method, inference = request.param
     fitted, train, _ = toy
     tracker = make_tracker(method, fitted, **tiny(method, inference=inference)).fit(train)
-    if method in SHARPENED:
-        sharpen(tracker)
+    randomize(tracker)
+    changes = (np.diff(run(tracker, toy[2])) != 0).sum()
+    assert changes >= MIN_STEP_CHANGES, f"{method} changes step {changes} times: the checks below would see nothing"
     return tracker
 
 
@@ -72,9 +73,14 @@ def test_window_mode_equals_stream_mode_until_the_window_is_full(toy):
     for method in PAPER:
         stream = make_tracker(method, fitted, **TINY[method]).fit(train)
         window = make_tracker(method, fitted, inference="window", **TINY[method]).fit(train)
+        randomize(stream)
+        randomize(window)
         full = window.window_frames
         assert full == 20
-        np.testing.assert_array_equal(window.predict(observations)[:full], stream.predict(observations)[:full])
+        by_window, by_stream = window.predict(observations), stream.predict(observations)
+        np.testing.assert_array_equal(by_window[:full], by_stream[:full])
+        # Once the window drops its first frame, the two see different inputs.
+        assert (by_window[full:] != by_stream[full:]).any()
 
 
 @pytest.mark.parametrize("cut", [3, 25, 40])
@@ -88,8 +94,7 @@ def test_state_survives_json_and_restores_into_another_tracker(tracker, toy, cut
     np.testing.assert_array_equal([tracker.update(o) for o in observations[cut:]], uninterrupted[cut:])
 
     other = make_tracker(tracker.name, fitted, **tiny(tracker.name, **tracker.inference_settings())).fit(train)
-    if tracker.name in SHARPENED:
-        sharpen(other)
+    randomize(other)
     other.set_state(snapshot)
     np.testing.assert_array_equal([other.update(o) for o in observations[cut:]], uninterrupted[cut:])
 

@@ -9,6 +9,7 @@ import shutil
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,16 +23,16 @@ def section(title: str) -> str:
     return re.search(rf"\n## {re.escape(title)}\n(.*?)(?=\n## |\Z)", README.read_text(), re.S).group(1)
 
 
-def test_python_example_runs_from_any_folder(tmp_path, monkeypatch, capsys):
+def test_python_example_runs_from_any_folder_and_maps_class_ids_to_action_indices(tmp_path, monkeypatch, capsys):
     example = re.search(r"```python\n(.*?)```", README.read_text(), re.S).group(1)
     monkeypatch.chdir(tmp_path)
-    exec(compile(example, "README.md", "exec"), {})
-    assert re.fullmatch(r"\d+: .+\n", capsys.readouterr().out)
-
-
-def test_python_example_maps_class_ids_to_action_indices():
-    example = re.search(r"```python\n(.*?)```", README.read_text(), re.S).group(1)
-    assert "action_index(" in example and "update(" in example
+    names: dict = {}
+    exec(compile(example, "README.md", "exec"), names)
+    task, tracker, trial = names["task"], names["tracker"], names["trials"][12]
+    assert capsys.readouterr().out == task.step_name(names["step"]) + "\n"
+    # Fed the mapped class ids, the tracker ends where the trial's own action indices take it.
+    assert names["step"] == tracker.predict(trial.actions)[-1]
+    assert not np.array_equal(names["class_ids"], trial.actions)  # the ids are not the indices themselves
 
 
 def test_quick_start_is_two_make_targets_that_exist():
@@ -87,9 +88,12 @@ def test_results_prose_quotes_only_numbers_of_the_generated_tables():
     assert unknown == [], f"numbers in the prose that no generated table holds: {unknown}"
 
 
-def test_readme_tables_can_show_a_kept_run():
-    run = next(m.group("spec") for m in _regions() if m.group("spec").startswith("paper "))
-    assert readme_tables.render(run, ROOT).startswith("```bash\nstagetrack ")
+def test_readme_tables_renders_a_kept_run_as_its_command_and_table():
+    spec = next(m.group("spec") for m in _regions() if m.group("spec").startswith("paper "))
+    run = ROOT / spec.split()[1]
+    text = readme_tables.render(spec, ROOT)
+    assert text.startswith(f"```bash\n{readme_tables.read_meta(run)['command']}\n```\n")
+    assert text.count("\n| ") >= len(readme_tables.read_results(run)["condition"].unique())
 
 
 def test_keep_copies_only_the_small_files_and_check_finds_a_stale_region(tmp_path, per_trial_run):

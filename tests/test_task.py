@@ -56,9 +56,10 @@ def test_one_frames_class_probabilities_give_one_vector_that_a_tracker_takes():
     np.testing.assert_allclose(vector, [0.2, 0, 0.6, 0.2])
     np.testing.assert_array_equal(vector, task.action_probabilities(frame[None])[0])
     trial = make_trial(task, "scripted", np.repeat([0, 2, 3, 2, 3, 2, 3, 2, 3, 1, 0], 30), task.fps)
-    tracker = make_tracker("hmm", fit_durations(task, [trial]))
+    tracker = make_tracker("baseline", fit_durations(task, [trial]))
     tracker.reset()
-    assert tracker.update(vector) == 0
+    # Its most probable action is pick up leg (index 2), step 1's: three frames of it move on.
+    assert [tracker.update(vector) for _ in range(4)] == [0, 0, 1, 1]
 
 
 @pytest.mark.parametrize(

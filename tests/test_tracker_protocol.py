@@ -8,7 +8,7 @@ import pytest
 
 from stagetrack.errors import DataError
 
-from nettools import SHARPENED, sharpen
+from nettools import MIN_STEP_CHANGES, NEURAL, randomize
 from stagetrack.durations import fit_durations
 from stagetrack.observations import add_noise
 from stagetrack.task import Task
@@ -64,15 +64,18 @@ def online_tracker(name: str):
         if error.name == "torch":
             pytest.importorskip("torch")
         raise
-    if name in SHARPENED:
-        sharpen(tracker)
+    if name in NEURAL:
+        randomize(tracker)
     return tracker
 
 
 # Module scope: trackers that learn are fitted once; every test starts its runs from a reset.
 @pytest.fixture(scope="module", params=ONLINE)
 def tracker(request):
-    return online_tracker(request.param)
+    tracker = online_tracker(request.param)
+    changes = (np.diff(run(tracker, OBSERVATIONS)) != 0).sum()
+    assert changes >= MIN_STEP_CHANGES, f"{tracker.name} changes step {changes} times: the checks below would see nothing"
+    return tracker
 
 
 def run(tracker, observations) -> np.ndarray:
@@ -190,9 +193,3 @@ def test_estimate_reports_the_current_step(tracker):
             assert 0.0 <= estimate.confidence <= 1.0
     estimates = tracker.predict_estimates(OBSERVATIONS)
     np.testing.assert_array_equal(estimates.steps, tracker.predict(OBSERVATIONS))
-
-
-@pytest.mark.parametrize("name", SHARPENED)
-def test_the_sharpened_networks_change_step_on_the_test_trial(name):
-    steps = run(online_tracker(name), OBSERVATIONS)
-    assert len(np.unique(steps)) > 2 and (np.diff(steps) != 0).sum() > 2

@@ -48,13 +48,14 @@ def test_one_network_serves_every_noise_level_and_each_recognizer_gets_its_own(n
 
 def test_the_estimate_changes_only_at_the_end_of_a_block_and_starts_in_step_0(nn_toy):
     task, trials = nn_toy
-    tracker = TrialLSTM(fit_durations(task, trials[:8]), **TINY).fit(trials[:8])
+    # Without the early estimate, which may change the step inside a block.
+    tracker = TrialLSTM(fit_durations(task, trials[:8]), **TINY, early_confidence=None).fit(trials[:8])
     assert tracker.block == 2  # 5 fps at 2.5 Hz
     observations = simulated_input(trials[40], 0.2, 0)
     steps = tracker.predict(observations)
     assert steps[0] == 0
     changes = np.flatnonzero(np.diff(steps)) + 1
-    assert (changes % 2 == 1).all()  # frame 2k + 1 ends block k
+    assert changes.size >= 3 and (changes % 2 == 1).all()  # frame 2k + 1 ends block k
 
 
 def test_early_stopping_keeps_the_best_validation_score_of_the_online_tracker(nn_toy):
