@@ -57,8 +57,9 @@ def step_durations(trial: Trial) -> np.ndarray:
 def fit_durations(task: Task, trials: Sequence[Trial]) -> FittedTask:
     """Mean and std duration of every step over the trials in which the step occurs.
 
-    A step that no training trial entered borrows the statistics of the steps with the same
-    action, or failing that of all steps, so that every tracker has a usable prior.
+    A step that no training trial entered borrows the mean of the steps with the same action, or
+    failing that of all steps, and gets a std of 0.3 times that mean, so that every tracker has a
+    usable prior.
     """
     if not trials:
         raise DataError(f"task {task.name!r}: no training trials to fit step durations on")
