@@ -30,6 +30,8 @@ def run(*args):
         (["bench", "noise", "--nois", "0.1"], "error: No such option: --nois"),
         (["train"], "error: Missing option '--method'"),
         (["train", "--method", "baseline"], "error: --method: 'baseline' is not a network tracker (expected one of task-lstm,"),
+        (["bench", "noise", "--methods", ","], "error: --methods: no method given; expected some of baseline,"),
+        (["bench", "noise", "--methods", "baseline,hmm,baseline"], "error: --methods: baseline named more than once"),
     ],
 )
 def test_a_bad_option_value_is_one_line_naming_the_flag(args, message, tmp_path):
@@ -44,6 +46,16 @@ def test_a_file_that_is_not_a_folder_is_named_so(tmp_path):
     path.write_text("x")
     result = run("bench", "noise", "--data", path)
     assert result.exit_code == 2 and result.output.strip() == f"error: --data: {path} is not a folder"
+
+
+def test_a_config_file_not_utf8_or_with_a_negative_seed_is_one_line(tmp_path):
+    path = tmp_path / "bench.yaml"
+    path.write_bytes(b"seeds: 1\n# caf\xe9\n")
+    result = run("bench", "noise", "--config", path, "--out", tmp_path)
+    assert result.exit_code == 2 and result.output.strip() == f"error: {path}: not UTF-8 text (byte 14)"
+    path.with_name("synthetic.yaml").write_text("synthetic_seed: -5\n")
+    result = run("bench", "noise", "--config", path.with_name("synthetic.yaml"), "--out", tmp_path)
+    assert result.exit_code == 2 and result.output.strip().endswith("synthetic.yaml: synthetic_seed must be ≥ 0 (got -5)")
 
 
 def test_a_bad_config_file_names_the_file_and_field(tmp_path):

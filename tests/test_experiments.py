@@ -122,6 +122,14 @@ def test_unknown_recognizer_lists_the_available_ones(shared_data, tmp_path):
     assert result.exit_code == 2 and "stgcn" in result.output
 
 
+def test_recognizer_outputs_for_no_trial_are_one_line_not_a_traceback(shared_data, tmp_path):
+    empty = tmp_path / "empty.json"
+    empty.write_text(json.dumps({"version": "1", "results": {}, "external_data": {}}))
+    result = CliRunner().invoke(app, ["bench", "har", "--data", str(shared_data), "--predictions", str(empty),
+                                      "--tasks", "lack_side_table", "--methods", "baseline", "--out", str(tmp_path / "run")])
+    assert result.exit_code == 2 and result.output.strip().endswith("no test trial to score (with recognizer outputs, where the run reads them)")
+
+
 @pytest.mark.realdata
 def test_data_inspect_reports_the_scripted_trials(shared_data):
     from stagetrack.datasets import load_dataset
@@ -176,3 +184,23 @@ def test_train_saves_models_that_the_benchmark_then_loads(tmp_path):
     assert checkpoints[0].stat().st_mtime_ns == stamp
     first = pd.read_csv(tmp_path / "run" / "per_trial.csv")
     pd.testing.assert_frame_equal(first, pd.read_csv(tmp_path / "again" / "per_trial.csv"))
+
+
+def test_trials_without_recognizer_outputs_are_named_by_task_or_one_by_one():
+    from stagetrack.datasets.synthetic import synthetic_dataset
+    from stagetrack.experiments import _uncovered_notes
+
+    trials = synthetic_dataset(3, tasks=["lack_side_table", "lack_tv_bench"])
+    missing = {trials[1].name} | {t.name for t in trials if t.task.name.endswith("tv_bench")}
+
+    class Outputs:
+        def covers(self, trial):
+            return trial.name not in missing
+
+    side, bench = trials[0].task.name, trials[-1].task.name
+    assert _uncovered_notes(trials, Outputs()) == [
+        f"no recognizer outputs for 1 of the 3 trials of {side} ({trials[1].name}): not scored where they are "
+        "test trials; where they are training trials, only their labels are learnt from",
+        f"no recognizer outputs for {bench}: left out of the scores and given no trackers of its own; its trials "
+        "still train the trackers that learn from every task",
+    ]

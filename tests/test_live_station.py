@@ -70,6 +70,20 @@ def test_wrong_vector_length_is_an_error_that_leaves_the_state_alone(side_table)
     with pytest.raises(DataError, match=f"expected {trial.task.n_actions}"):
         station.observe(obs(1, probs=[0.5, 0.5]))
     assert station.counts["invalid"] == 1 and station.tracker.get_state() == before and station.frame == 0
+    # Nor does it begin the new trial it names.
+    with pytest.raises(DataError, match=f"expected {trial.task.n_actions}"):
+        station.observe(obs(0, probs=[0.5, 0.5], trial="next"))
+    assert station.trial == "t" and station.tracker.get_state() == before and station.frame == 0
+
+
+def test_a_frame_number_a_day_ahead_is_invalid_and_later_frames_still_count(side_table):
+    trial, fitted = side_table
+    station = Station("s1", make_tracker("baseline", fitted))
+    station.observe(obs(0, action=0))
+    with pytest.raises(DataError, match="frame 1000000000000 is more than a day of frames after frame 0"):
+        station.observe(obs(10**12, action=0))
+    station.observe(obs(1, action=0))
+    assert station.frame == 1 and station.counts["invalid"] == 1 and station.counts["out_of_order"] == 0
 
 
 def test_publishes_on_change_only_and_a_new_trial_resets(side_table):
@@ -108,6 +122,30 @@ def test_snapshot_resumes_at_the_same_step_and_continues_as_one_run(side_table):
         assert rest == expected[half:].tolist()
         with pytest.raises(DataError, match="snap.json: snapshot field 'tracker'"):
             Station("s1", make_tracker("baseline" if method != "baseline" else "hmm", fitted)).restore(snapshot, "snap.json")
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"seq": "x"}, r"snap.json: snapshot seq: Input should be a valid integer"),
+        ({"frame": "abc"}, r"snap.json: snapshot frame: Input should be a valid integer"),
+        ({"frames": -1}, r"snap.json: snapshot frames: Input should be greater than or equal to 0"),
+        ({"action": 99}, r"snap.json: snapshot field 'action' is 99, expected 0..3"),
+        ({"tracker_state": {"step_": 500}}, r"baseline: state's step_ is 500, expected an int 0..10"),
+    ],
+)
+def test_a_damaged_snapshot_is_one_line_naming_the_field_and_restores_nothing(side_table, change, message):
+    trial, fitted = side_table
+    first = Station("s1", make_tracker("baseline", fitted))
+    for f in range(20):
+        first.observe(obs(f, action=0))
+    snapshot = json.loads(json.dumps(first.snapshot()))
+    if "tracker_state" in change:
+        change = {"tracker_state": snapshot["tracker_state"] | change["tracker_state"]}
+    fresh = Station("s1", make_tracker("baseline", fitted))
+    with pytest.raises(DataError, match=message):
+        fresh.restore(snapshot | change, "snap.json")
+    assert fresh.seq == 0 and fresh.frame is None and fresh.tracker.step_ == 0
 
 
 def test_a_silent_station_is_reported_stale_once_then_fresh_again(side_table):

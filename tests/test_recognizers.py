@@ -89,6 +89,10 @@ def test_probabilities_missing_trial_and_wrong_shape(trials, tmp_path):
     np.savez(path, **{trial.name.replace("/", "__"): np.ones((trial.n_frames, 30))})
     with pytest.raises(DataError, match=r"has shape \(\d+, 30\), expected \(frames, 33\)"):
         read_probabilities(path, [trial], 33)
+    for not_numbers in (np.full((trial.n_frames, 33), "x"), np.array([{"p": 1}] * trial.n_frames, dtype=object)):
+        np.savez(path, **{trial.name.replace("/", "__"): not_numbers})
+        with pytest.raises(DataError, match=rf"{path}: array '.+' is not numbers"):
+            read_probabilities(path, [trial], 33)
 
 
 def test_folder_lists_recognizers(shared_data):

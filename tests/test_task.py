@@ -136,3 +136,13 @@ def test_malformed_yaml_and_unknown_task(tmp_path):
         load_task(path)
     with pytest.raises(DataError, match="unknown task 'kallax'"):
         load_task("kallax")
+
+
+def test_a_task_file_with_a_negative_action_id_or_not_utf8_is_one_line(tmp_path):
+    path = tmp_path / "neg.yaml"
+    path.write_text("name: neg\nactions: {0: NA, -1: a, 3: b}\nsteps: [0, -1, 3, 0]\n")
+    with pytest.raises(DataError, match=r"neg.yaml: invalid task: actions: action ids are class ids, 0 or more; got -1"):
+        load_task(path)
+    path.write_bytes(b"name: caf\xe9\n")
+    with pytest.raises(DataError, match=r"neg.yaml: not UTF-8 text \(byte 9\)"):
+        load_task(path)

@@ -65,7 +65,7 @@ class BenchConfig(BaseModel):
         default="drop", description="soft input: leave out the recognizer's classes outside the task, or count them as null"
     )
     synthetic_trials: int = Field(default=15, ge=2, description="synthetic trials per task (as many as the real Lack tasks have)")
-    synthetic_seed: int = 0
+    synthetic_seed: int = Field(default=0, ge=0, description="seed of the synthetic trials")
     ha4m_split: str = "split1"
     models_dir: Path | None = Field(
         default=DEFAULT_MODELS_DIR, description="saved networks: loaded when trained on the same data and parameters; None: always train"
@@ -82,6 +82,11 @@ class BenchConfig(BaseModel):
         unknown = [m for m in methods if not _known(m)]
         if unknown:
             raise ValueError(f"unknown method(s) {', '.join(unknown)}; expected some of {', '.join(TRACKERS)}")
+        if not methods:
+            raise ValueError(f"no method given; expected some of {', '.join(TRACKERS)}")
+        repeated = sorted({m for m in methods if methods.count(m) > 1})
+        if repeated:
+            raise ValueError(f"{', '.join(repeated)} named more than once")
         return methods
 
     @model_validator(mode="after")
@@ -116,9 +121,11 @@ def read_options(path: Path | None) -> dict[str, Any]:
     raw: dict[str, Any] = {}
     if path is not None:
         try:
-            raw = yaml.safe_load(path.read_text()) or {}
+            raw = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
         except OSError as error:
             raise DataError(f"{path}: cannot read configuration ({error.strerror})") from error
+        except UnicodeDecodeError as error:
+            raise DataError(f"{path}: not UTF-8 text (byte {error.start})") from None
         except yaml.YAMLError as error:
             raise DataError(f"{path}: not valid YAML: {error}") from error
         if not isinstance(raw, dict):

@@ -144,8 +144,11 @@ def run_benchmark(config: BenchConfig, progress: bool = True) -> BenchResult:
     with Progress(Console(stderr=True), enabled=progress) as shown:
         trackers = fit_trackers(config, splits, conditions, shown, notes, cpu_s)
         # Fits stay local (their progress relays to this process); scoring may go to a cluster.
+        jobs = list(_jobs(splits, trackers, conditions))
+        if not jobs:
+            raise DataError(f"{where}: no test trial to score (with recognizer outputs, where the run reads them)")
         with cluster_backend(config.scheduler):
-            outputs = _run_parallel(list(_jobs(splits, trackers, conditions)), config.n_jobs, shown, cpu_s)
+            outputs = _run_parallel(jobs, config.n_jobs, shown, cpu_s)
     result = _collect(outputs, config.methods, notes)
     result.cpu_s = {phase: round(seconds, 1) for phase, seconds in cpu_s.items()}
     result.fitted = {
@@ -168,15 +171,29 @@ def input_conditions(
     if folder is None:
         raise DataError("synthetic data: bench har needs --data with recognizer outputs (predictions/<name>.json)")
     outputs = folder.recognizer(config.predictions, trials, soft=config.soft, outside=config.outside_classes)
-    skipped = sorted({t.task.name for t in trials if not outputs.covers(t)})
-    if skipped:
-        notes.append(
-            f"no recognizer outputs for {', '.join(skipped)}: left out of the scores and given no trackers of its own;"
-            " its trials still train the trackers that learn from every task"
-        )
+    notes.extend(_uncovered_notes(trials, outputs))
     kind = f"probabilities, classes outside the task: {config.outside_classes}" if config.soft else "top-1"
     notes.append(f"recognizer: {outputs.name} ({kind})")
     return (outputs,)
+
+
+def _uncovered_notes(trials: Sequence[Trial], outputs: InputSource) -> list[str]:
+    """What the run says of trials without recognizer outputs: whole tasks, and each trial of a task that has some."""
+    notes = []
+    for task in dict.fromkeys(t.task.name for t in trials):
+        own = [t for t in trials if t.task.name == task]
+        missing = [t.name for t in own if not outputs.covers(t)]
+        if len(missing) == len(own):
+            notes.append(
+                f"no recognizer outputs for {task}: left out of the scores and given no trackers of its own;"
+                " its trials still train the trackers that learn from every task"
+            )
+        elif missing:
+            notes.append(
+                f"no recognizer outputs for {len(missing)} of the {len(own)} trials of {task} ({', '.join(missing)}):"
+                " not scored where they are test trials; where they are training trials, only their labels are learnt from"
+            )
+    return notes
 
 
 def fit_trackers(

@@ -43,6 +43,8 @@ class Task(BaseModel):
     def _null_action_first(cls, actions: dict[int, str]) -> dict[int, str]:
         if NULL not in actions:
             raise ValueError("must contain the null action with id 0")
+        if min(actions) < 0:
+            raise ValueError(f"action ids are class ids, 0 or more; got {min(actions)}")
         if len(set(actions.values())) != len(actions):
             raise ValueError("action names must be unique")
         return dict(sorted(actions.items()))
@@ -179,9 +181,11 @@ def builtin_tasks(dataset: str | None = None) -> list[Task]:
 
 def _task_from_file(path: Path) -> Task:
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as error:
         raise DataError(f"{path}: cannot read task file ({error.strerror})") from error
+    except UnicodeDecodeError as error:
+        raise DataError(f"{path}: not UTF-8 text (byte {error.start})") from None
     try:
         raw = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
     except (json.JSONDecodeError, yaml.YAMLError) as error:

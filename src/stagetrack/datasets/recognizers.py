@@ -58,7 +58,10 @@ def read_probabilities(
         key = npz_key(trial.name)
         if key not in archive.files:
             raise DataError(f"{path}: no probabilities for trial {trial.name!r} (expected an array named {key!r})")
-        probs = np.asarray(archive[key], dtype=np.float64)
+        try:
+            probs = np.asarray(archive[key], dtype=np.float64)
+        except ValueError as error:  # strings, or an object array that would need pickle
+            raise DataError(f"{path}: array {key!r} is not numbers ({error})") from None
         if probs.ndim != 2 or probs.shape[1] != n_classes:
             raise DataError(f"{path}: array {key!r} has shape {probs.shape}, expected (frames, {n_classes})")
         check_frames(trial, probs, str(path))

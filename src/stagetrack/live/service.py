@@ -82,6 +82,8 @@ class Service:
         self._blas_limits = threadpool_limits(limits=1, user_api="blas")
         try:
             self._declare(zenoh)
+            for name in resumed:
+                self._publish(self.stations[name], "resume")
         except BaseException:
             # An open session keeps the process from exiting: leave Zenoh before reporting.
             for extra in self._extras:
@@ -89,8 +91,6 @@ class Service:
             self._session.close()
             self._blas_limits.restore_original_limits()
             raise
-        for name in resumed:
-            self._publish(self.stations[name], "resume")
         self._ticker = threading.Thread(target=self._tick, name="stagetrack-ticker", daemon=True)
         self._ticker.start()
         log.info("serving %d stations (%s) as %s", len(self.stations), ", ".join(self.stations), self.service_id)

@@ -14,17 +14,22 @@ import threading
 import time
 from collections import Counter, deque
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Optional
 
 import numpy as np
+from pydantic import BaseModel, Field, FiniteFloat, StrictInt, StrictStr, ValidationError
 
 from stagetrack.errors import DataError
 from stagetrack.live.schema import ObsMessage, Reason, StateMessage
+from stagetrack.task import describe_validation_error
 from stagetrack.trackers.base import Tracker
 
 SNAPSHOT_FORMAT = 1
 #: Seconds of input actions a station remembers for the dashboard.
 RECENT_S = 10.0
+#: The largest step a trial's frame number may make: a day of frames. A larger one is a corrupt
+#: number, and taken it would make every later frame of the trial look out of order.
+MAX_FRAME_JUMP_S = 24 * 3600.0
 
 
 class Station:
@@ -70,17 +75,25 @@ class Station:
         """Feed one observation; the state to publish, or None when there is nothing new to say.
 
         Raises :class:`DataError` for an observation the task cannot take (counted as ``invalid``);
-        the station's state is then unchanged.
+        the station's state is then unchanged, but for the first frame of a new trial that the
+        tracker itself rejects (a vector its model cannot read): the new trial has begun.
         """
         with self.lock:
             self.counts["received"] += 1
             self.last_received = time.monotonic()
+            # Checked first: a vector of the wrong length must not end the running trial.
+            observation, action = self._observation(message)
             if message.trial != self.trial:
                 self._start_trial(message.trial)
             if self.frame is not None and message.frame <= self.frame:
                 self.counts["duplicate" if message.frame == self.frame else "out_of_order"] += 1
                 return None
-            observation, action = self._observation(message)
+            if self.frame is not None and (message.frame - self.frame) / self.task.fps > MAX_FRAME_JUMP_S:
+                self.counts["invalid"] += 1
+                raise DataError(
+                    f"station {self.name}: frame {message.frame} is more than a day of frames after frame {self.frame} "
+                    f"at {self.task.fps:g} fps (expected frame numbers that count up)"
+                )
             previous = self.tracker.step_
             try:
                 self.tracker.update(observation)
@@ -205,14 +218,32 @@ class Station:
         ):
             if snapshot.get(field) != expected:
                 raise DataError(f"{where}: snapshot field {field!r} is {snapshot.get(field)!r}, expected {expected!r}")
+        try:
+            fields = _SnapshotFields.model_validate(snapshot)
+        except ValidationError as error:
+            raise DataError(f"{where}: snapshot {describe_validation_error(error)}") from None
+        if fields.action is not None and fields.action >= self.task.n_actions:
+            raise DataError(f"{where}: snapshot field 'action' is {fields.action}, expected 0..{self.task.n_actions - 1}")
         with self.lock:
             try:
-                self.tracker.set_state(snapshot["tracker_state"])
-                self.seq, self.trial, self.frame = snapshot["seq"], snapshot["trial"], snapshot["frame"]
-                self.frames, self.obs_timestamp, self.action = snapshot["frames"], snapshot["obs_timestamp"], snapshot["action"]
-                self._announce = True
+                self.tracker.set_state(fields.tracker_state)
             except (KeyError, TypeError, ValueError) as error:
                 raise DataError(f"{where}: snapshot cannot be restored ({type(error).__name__}: {error})") from error
+            self.seq, self.trial, self.frame = fields.seq, fields.trial, fields.frame
+            self.frames, self.obs_timestamp, self.action = fields.frames, fields.obs_timestamp, fields.action
+            self._announce = True
+
+
+class _SnapshotFields(BaseModel):
+    """The station's fields of a snapshot, checked before any is restored (a hand-edited or damaged file)."""
+
+    seq: StrictInt = Field(ge=0)
+    trial: Optional[StrictStr]
+    frame: Optional[Annotated[StrictInt, Field(ge=0)]]
+    frames: StrictInt = Field(ge=0)
+    obs_timestamp: Optional[FiniteFloat]
+    action: Optional[Annotated[StrictInt, Field(ge=0)]]
+    tracker_state: dict[str, Any]
 
 
 def write_snapshot(path: Path, snapshot: dict[str, Any]) -> None:

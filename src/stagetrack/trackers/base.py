@@ -156,6 +156,9 @@ class Tracker(ABC):
         missing = set(fields) - set(state)
         if missing:
             raise DataError(f"{self.name}: state lacks {sorted(missing)}")
+        step = state["step_"]
+        if not isinstance(step, (int, np.integer)) or isinstance(step, bool) or not 0 <= step < self.task.n_steps:
+            raise DataError(f"{self.name}: state's step_ is {step!r}, expected an int 0..{self.task.n_steps - 1}")
         for f in fields:
             current = getattr(self, f, None)
             value = state[f]
