@@ -98,7 +98,7 @@ def test_bad_messages_are_counted_and_never_stop_the_service(synthetic_side_tabl
     s1 = counts["stations"]["s1"]
     assert (s1["duplicate"], s1["out_of_order"], s1["invalid"], s1["malformed"], s1["processed"]) == (1, 1, 1, 3, 2)
     logged = [r.getMessage() for r in caplog.records if r.name == "stagetrack.live.service"]
-    for kind, n in (("malformed", 3), ("unknown_station", 1), ("invalid", 1)):
+    for kind, n in (("malformed", 3), ("unknown_station", 1), ("invalid", 1), ("duplicate", 1), ("out_of_order", 1)):
         assert sum(m.startswith(f"[{kind} #") for m in logged) == n, logged
     assert any("NaN" in m for m in logged), logged
     assert states["s1"].frame == 6 and states["s1"].reason == "query" and states["s2"].frame == 0

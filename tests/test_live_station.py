@@ -10,7 +10,7 @@ from stagetrack.durations import fit_durations
 from stagetrack.errors import DataError
 from stagetrack.live.config import load_serve_config
 from stagetrack.live.schema import ObsMessage, parse_obs, parse_state
-from stagetrack.live.station import Station
+from stagetrack.live.station import LateFrame, Station
 from stagetrack.observations import simulated_input
 from stagetrack.trackers import make_tracker
 
@@ -34,6 +34,12 @@ def test_parse_rejects_bad_messages_with_one_line_naming_the_field():
         (b'{"timestamp": 1, "frame": 1, "action": 1, "probs": [1]}', "exactly one of"),
         (b'{"timestamp": 1, "frame": 1, "action": 1, "colour": 2}', "colour"),
         (b'{"timestamp": 1, "frame": 1, "probs": [0.5, NaN]}', "probs"),
+        (b'{"timestamp": 1, "frame": 1, "probs": [-1, 2, 0, 0]}', "'probs' must be non-negative with a positive sum"),
+        (b'{"timestamp": 1, "frame": 1, "probs": [0, 0, 0, 0]}', "'probs' must be non-negative with a positive sum"),
+        (b'{"timestamp": 1, "frame": 1, "action": true}', "action: Input should be a valid integer"),
+        (b'{"timestamp": 1, "frame": 1, "action": "21"}', "action: Input should be a valid integer"),
+        (b'{"timestamp": 1, "frame": "2", "action": 1}', "frame: Input should be a valid integer"),
+        (b'{"timestamp": NaN, "frame": 1, "action": 1}', "timestamp: Input should be a finite number"),
     ]:
         with pytest.raises(DataError, match=field) as caught:
             parse_obs(payload, "stagetrack/s1/obs")
@@ -55,8 +61,10 @@ def test_station_follows_the_tracker_and_drops_late_frames(side_table):
         assert state.frame == frame and state.seq == frame + 1 and state.confidence is not None
     assert steps == expected.tolist()
     last = len(observations) - 1
-    assert station.observe(obs(last, action=0)) is None  # duplicate
-    assert station.observe(obs(last - 5, action=0)) is None  # out of order
+    for frame, kind in ((last, "duplicate"), (last - 5, "out_of_order")):
+        with pytest.raises(LateFrame, match=f"frame {frame} is not after the latest, frame {last}; dropped") as late:
+            station.observe(obs(frame, action=0))
+        assert late.value.kind == kind
     assert station.observe(obs(last + 3, action=0)).frame == last + 3
     assert station.counts["duplicate"] == 1 and station.counts["out_of_order"] == 1
     assert station.counts["missed_frames"] == 2 and station.counts["processed"] == len(observations) + 1
@@ -102,6 +110,7 @@ def test_class_ids_outside_the_task_count_as_null(side_table):
     trial, fitted = side_table
     station = Station("s1", make_tracker("baseline", fitted), publish_every_frame=True)
     assert station.observe(obs(0, action=999)).action == 0
+    assert station.counts["outside_task"] == 1 and station.counts["processed"] == 1
 
 
 def test_snapshot_resumes_at_the_same_step_and_continues_as_one_run(side_table):

@@ -102,6 +102,11 @@ def test_negative_class_ids_are_an_error():
         task.action_index(-1)
     with pytest.raises(DataError, match="class id -3 is negative"):
         task.action_index(np.array([0, -3, 21]))
+    for not_ids in (np.array([7.9, 21.2]), 7.9, ["7"], True):
+        with pytest.raises(DataError, match="class ids must be integers"):
+            task.action_index(not_ids)
+    assert task.action_index(np.array([10**12, 31])).tolist() == [0, 3]  # no table as long as the largest id
+    assert task.action_index([]).tolist() == []
 
 
 def test_user_task_from_yaml(tmp_path):

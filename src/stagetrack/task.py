@@ -98,18 +98,21 @@ class Task(BaseModel):
         A recognizer labels frames with its dataset's class ids (IKEA ASM ``classes.txt``, HA4M
         label ids); :meth:`~stagetrack.trackers.base.Tracker.update` takes an index of the task's
         vocabulary. One id (an ``int``, as a recognizer emits per frame) gives an ``int``; an array
-        of ids gives an array. A negative id is a :class:`DataError`.
+        of ids gives an array. A negative id, or one that is not an integer, is a :class:`DataError`.
         """
-        if isinstance(dataset_ids, (int, np.integer)):
+        if isinstance(dataset_ids, (int, np.integer)) and not isinstance(dataset_ids, (bool, np.bool_)):
             if dataset_ids < 0:
                 raise DataError(f"task {self.name!r}: class id {dataset_ids} is negative; class ids are 0 or more")
             return self.id_to_index.get(int(dataset_ids), NULL)
-        ids = np.asarray(dataset_ids, dtype=np.int64)
+        ids = np.asarray(dataset_ids)
+        if ids.size and ids.dtype.kind not in "iu":
+            raise DataError(f"task {self.name!r}: class ids must be integers, got {ids.dtype} values")
         if ids.size and ids.min() < 0:
             raise DataError(f"task {self.name!r}: class id {ids.min()} is negative; class ids are 0 or more")
-        lookup = np.zeros(max(max(self.action_ids), int(np.max(ids, initial=0))) + 1, np.int64)
-        lookup[list(self.action_ids)] = np.arange(self.n_actions)
-        return lookup[ids]
+        # action_ids ascend (the validator sorts them), so an id's index is where it would be inserted.
+        known = np.asarray(self.action_ids)
+        at = np.minimum(np.searchsorted(known, ids), len(known) - 1)
+        return np.where(known[at] == ids, at, NULL).astype(np.int64)
 
     def action_probabilities(
         self, class_probs: np.ndarray, outside: OutsideClasses = "drop", where: str = "class probabilities"

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from typing import Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, StrictInt, ValidationError, model_validator
 
 from stagetrack.errors import DataError
 from stagetrack.task import describe_validation_error
@@ -61,9 +61,10 @@ class ObsMessage(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    timestamp: float = Field(description="capture time of the frame, UNIX seconds")
-    frame: int = Field(ge=0, description="frame number within the trial")
-    action: Optional[int] = Field(default=None, ge=0, description="recognizer class id")
+    # Strict ints: true, "21" or 2.5 are a sender's mistakes, not class ids or frame numbers.
+    timestamp: FiniteFloat = Field(description="capture time of the frame, UNIX seconds")
+    frame: StrictInt = Field(ge=0, description="frame number within the trial")
+    action: Optional[StrictInt] = Field(default=None, ge=0, description="recognizer class id")
     probs: Optional[list[float]] = Field(default=None, description="probabilities over the task's actions")
     trial: Optional[str] = Field(default=None, max_length=200, description="id of the trial; a change resets")
 
@@ -73,6 +74,8 @@ class ObsMessage(BaseModel):
             raise ValueError("give exactly one of 'action' (a class id) and 'probs' (a probability vector)")
         if self.probs is not None and not all(math.isfinite(p) for p in self.probs):
             raise ValueError("'probs' holds NaN or infinite values")
+        if self.probs is not None and (min(self.probs, default=0.0) < 0.0 or sum(self.probs) <= 0.0):
+            raise ValueError("'probs' must be non-negative with a positive sum")
         return self
 
 

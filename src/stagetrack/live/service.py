@@ -27,7 +27,7 @@ from stagetrack.errors import DataError
 from stagetrack.live.config import ServeConfig
 from stagetrack.live.loading import build_trackers
 from stagetrack.live.schema import PREFIX, StateMessage, alive_key, obs_key, parse_obs, state_key, station_of
-from stagetrack.live.station import Station, read_snapshot, write_snapshot
+from stagetrack.live.station import LateFrame, Station, read_snapshot, write_snapshot
 from stagetrack.trackers import Tracker
 
 log = logging.getLogger(__name__)
@@ -190,6 +190,9 @@ class Service:
         with station.lock:
             try:
                 state = station.observe(message)
+            except LateFrame as late:
+                self._problem(late.kind, "%s: %s", key, late)
+                return
             except DataError as error:
                 self._problem("invalid", "%s frame %d: %s", key, message.frame, error)
                 return

@@ -32,6 +32,14 @@ RECENT_S = 10.0
 MAX_FRAME_JUMP_S = 24 * 3600.0
 
 
+class LateFrame(DataError):
+    """A frame at or before the station's latest: counted as ``kind`` (duplicate, out_of_order) and dropped."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
 class Station:
     """The live state of one station; every public method is thread-safe.
 
@@ -74,9 +82,10 @@ class Station:
     def observe(self, message: ObsMessage) -> StateMessage | None:
         """Feed one observation; the state to publish, or None when there is nothing new to say.
 
-        Raises :class:`DataError` for an observation the task cannot take (counted as ``invalid``);
-        the station's state is then unchanged, but for the first frame of a new trial that the
-        tracker itself rejects (a vector its model cannot read): the new trial has begun.
+        Raises :class:`LateFrame` for a frame at or before the latest (counted by its kind), and
+        :class:`DataError` for an observation the task cannot take (counted as ``invalid``); the
+        station's state is then unchanged, but for the first frame of a new trial that the tracker
+        itself rejects (a vector its model cannot read): the new trial has begun.
         """
         with self.lock:
             self.counts["received"] += 1
@@ -86,8 +95,9 @@ class Station:
             if message.trial != self.trial:
                 self._start_trial(message.trial)
             if self.frame is not None and message.frame <= self.frame:
-                self.counts["duplicate" if message.frame == self.frame else "out_of_order"] += 1
-                return None
+                kind = "duplicate" if message.frame == self.frame else "out_of_order"
+                self.counts[kind] += 1
+                raise LateFrame(kind, f"station {self.name}: frame {message.frame} is not after the latest, frame {self.frame}; dropped")
             if self.frame is not None and (message.frame - self.frame) / self.task.fps > MAX_FRAME_JUMP_S:
                 self.counts["invalid"] += 1
                 raise DataError(
@@ -118,7 +128,11 @@ class Station:
     def _observation(self, message: ObsMessage) -> tuple[int | np.ndarray, int]:
         """The tracker's observation and the action index it stands for (a vector's most probable)."""
         if message.action is not None:
-            action = self._action_index.get(message.action, 0)
+            action = self._action_index.get(message.action)
+            if action is None:
+                # Taken as null, as the benchmarks take it, but counted: a recognizer may be on another vocabulary.
+                self.counts["outside_task"] += 1
+                action = 0
             return action, action
         probs = np.asarray(message.probs, dtype=np.float64)
         if probs.shape != (self.task.n_actions,):
