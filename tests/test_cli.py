@@ -58,6 +58,23 @@ def test_a_config_file_not_utf8_or_with_a_negative_seed_is_one_line(tmp_path):
     assert result.exit_code == 2 and result.output.strip().endswith("synthetic.yaml: synthetic_seed must be ≥ 0 (got -5)")
 
 
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("kind: har\n", "kind: set by the command (bench noise, bench har), not by a configuration file"),
+        ("seeds: true\n", "seeds must be a valid integer (got True)"),
+        ("tasks: []\n", "tasks must hold at least 1 value (got none)"),
+        ("methods: [baseline]\nmethod_params: {hsmm: {lag_s: 1}}\n",
+         "method_params names hsmm, not among the run's methods (baseline)"),
+    ],
+)
+def test_a_config_value_that_would_be_ignored_or_misread_is_an_error(tmp_path, text, message):
+    path = tmp_path / "bench.yaml"
+    path.write_text(text)
+    result = run("bench", "noise", "--config", path, "--out", tmp_path)
+    assert result.exit_code == 2 and result.output.startswith(f"error: {path}") and message in result.output, result.output
+
+
 def test_a_bad_config_file_names_the_file_and_field(tmp_path):
     path = tmp_path / "bench.yaml"
     path.write_text("seeds: 0\ncolour: red\n")

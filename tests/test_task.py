@@ -151,3 +151,18 @@ def test_a_task_file_with_a_negative_action_id_or_not_utf8_is_one_line(tmp_path)
     path.write_bytes(b"name: caf\xe9\n")
     with pytest.raises(DataError, match=r"neg.yaml: not UTF-8 text \(byte 9\)"):
         load_task(path)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("actions: {0: NA, 1: a}\nsteps: [0, true, 0]\n", "steps.1: Input should be a valid integer"),
+        ("actions: {0: NA, 1: a}\nsteps: [0, 1, 0]\nfps: .inf\n", "fps: Input should be a finite number"),
+        ("actions: {0: NA, 1: ''}\nsteps: [0, 1, 0]\n", "actions.1: String should have at least 1 character"),
+    ],
+)
+def test_a_task_value_that_would_be_misread_is_an_error(tmp_path, text, message):
+    path = tmp_path / "task.yaml"
+    path.write_text("name: mine\n" + text)
+    with pytest.raises(DataError, match=rf"task.yaml: invalid task: {message}"):
+        load_task(path)

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, field_validator, model_validator
 
 from stagetrack.errors import DataError
 from stagetrack.splits import SplitKind
@@ -50,13 +50,13 @@ class BenchConfig(BaseModel):
 
     kind: Literal["noise", "har"] = "noise"
     data: Path | None = Field(default=None, description="dataset folder; None = the synthetic default")
-    tasks: list[str] | None = None
+    tasks: list[str] | None = Field(default=None, min_length=1)
     split: SplitKind = "random"
-    split_seeds: int = Field(default=1, ge=1)
+    split_seeds: StrictInt = Field(default=1, ge=1)
     methods: list[str] = Field(default_factory=default_methods)
     method_params: dict[str, dict[str, Any]] = {}
     noise: list[float] = [0.0, 0.1, 0.2, 0.3, 0.5]
-    seeds: int | None = Field(
+    seeds: StrictInt | None = Field(
         default=None, ge=1, description=f"noise seeds per noise level; default {REAL_SEEDS}, or {SYNTHETIC_SEEDS} on synthetic trials"
     )
     predictions: str = "stgcn"
@@ -64,13 +64,13 @@ class BenchConfig(BaseModel):
     outside_classes: OutsideClasses = Field(
         default="drop", description="soft input: leave out the recognizer's classes outside the task, or count them as null"
     )
-    synthetic_trials: int = Field(default=15, ge=2, description="synthetic trials per task (as many as the real Lack tasks have)")
-    synthetic_seed: int = Field(default=0, ge=0, description="seed of the synthetic trials")
+    synthetic_trials: StrictInt = Field(default=15, ge=2, description="synthetic trials per task (as many as the real Lack tasks have)")
+    synthetic_seed: StrictInt = Field(default=0, ge=0, description="seed of the synthetic trials")
     ha4m_split: str = "split1"
     models_dir: Path | None = Field(
         default=DEFAULT_MODELS_DIR, description="saved networks: loaded when trained on the same data and parameters; None: always train"
     )
-    n_jobs: int = Field(default_factory=default_jobs, ge=1, description="worker processes")
+    n_jobs: StrictInt = Field(default_factory=default_jobs, ge=1, description="worker processes")
     scheduler: str | None = Field(default=None, description="Dask scheduler address; None: local processes")
     out: Path | None = Field(
         default=None, description="run folder; default runs/noise, runs/har-<predictions>, runs/synthetic-noise"
@@ -88,6 +88,13 @@ class BenchConfig(BaseModel):
         if repeated:
             raise ValueError(f"{', '.join(repeated)} named more than once")
         return methods
+
+    @model_validator(mode="after")
+    def _params_of_methods_that_run(self) -> BenchConfig:
+        unknown = sorted(set(self.method_params) - set(self.methods))
+        if unknown:
+            raise ValueError(f"method_params names {', '.join(unknown)}, not among the run's methods ({', '.join(self.methods)})")
+        return self
 
     @model_validator(mode="after")
     def _defaults_that_depend_on_the_data(self) -> BenchConfig:
@@ -140,6 +147,8 @@ def load_config(path: Path | None, **overrides: Any) -> BenchConfig:
     or the file and field.
     """
     raw = read_options(path)
+    if "kind" in raw:
+        raise DataError(f"{path}: kind: set by the command (bench noise, bench har), not by a configuration file")
     given = {k: v for k, v in overrides.items() if v is not None}
     raw.update(given)
     try:
@@ -162,6 +171,8 @@ def _problem(error: dict[str, Any], path: Path | None, given: dict[str, Any]) ->
         return f"{name}: unknown option (expected some of {', '.join(BenchConfig.model_fields)})"
     if error["type"] == "greater_than_equal":
         problem = f"must be ≥ {error['ctx']['ge']}"
+    elif error["type"] == "too_short":
+        problem = f"must hold at least {error['ctx']['min_length']} value (got none)"
     else:
         problem = error["msg"].replace("Input should be", "must be")
     shown = error.get("input")

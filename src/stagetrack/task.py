@@ -11,11 +11,11 @@ import json
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
-from typing import Literal, get_args
+from typing import Annotated, Literal, get_args
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, ValidationInfo, field_validator
 
 from stagetrack.errors import DataError
 
@@ -34,9 +34,10 @@ class Task(BaseModel):
     title: str = ""
     dataset: str = "custom"
     dataset_task: str = ""
-    fps: float = Field(default=30.0, gt=0)
-    actions: dict[int, str]
-    steps: list[int] = Field(min_length=3)
+    fps: float = Field(default=30.0, gt=0, allow_inf_nan=False)
+    # Keys stay lax: a JSON task file writes them as strings.
+    actions: dict[int, Annotated[str, Field(min_length=1)]]
+    steps: list[StrictInt] = Field(min_length=3)
 
     @field_validator("actions")
     @classmethod
