@@ -62,6 +62,7 @@ def test_a_config_file_not_utf8_or_with_a_negative_seed_is_one_line(tmp_path):
     ("text", "message"),
     [
         ("kind: har\n", "kind: set by the command (bench noise, bench har), not by a configuration file"),
+        ("seeds: [1\nnoise: 0\n", "not valid YAML: line 2, column 6: expected ',' or ']', but got ':'"),
         ("seeds: true\n", "seeds must be a valid integer (got True)"),
         ("tasks: []\n", "tasks must hold at least 1 value (got none)"),
         ("methods: [baseline]\nmethod_params: {hsmm: {lag_s: 1}}\n",
@@ -73,6 +74,7 @@ def test_a_config_value_that_would_be_ignored_or_misread_is_an_error(tmp_path, t
     path.write_text(text)
     result = run("bench", "noise", "--config", path, "--out", tmp_path)
     assert result.exit_code == 2 and result.output.startswith(f"error: {path}") and message in result.output, result.output
+    assert result.output.count("\n") == 1
 
 
 def test_a_bad_config_file_names_the_file_and_field(tmp_path):

@@ -111,6 +111,9 @@ def test_ground_truth_file_and_bad_lines(tmp_path):
     path.write_text("0\n\n1\n")
     with pytest.raises(DataError, match=r"line 2: got ''"):
         read_ground_truth_file(path, TASK)
+    path.write_text("0\n99999999999999999999999\n")
+    with pytest.raises(DataError, match=r"line 2: got '99999999999999999999999'; expected one HA4M label id per line"):
+        read_ground_truth_file(path, TASK)
     path.write_text("0\n13\n")
     with pytest.raises(DataError, match=r"line 2: label id 13, expected an HA4M label id 0..12"):
         read_ground_truth_file(path, TASK)

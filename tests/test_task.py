@@ -166,3 +166,11 @@ def test_a_task_value_that_would_be_misread_is_an_error(tmp_path, text, message)
     path.write_text("name: mine\n" + text)
     with pytest.raises(DataError, match=rf"task.yaml: invalid task: {message}"):
         load_task(path)
+
+
+def test_a_yaml_syntax_error_is_one_line_with_its_line_and_column(tmp_path):
+    path = tmp_path / "task.yaml"
+    path.write_text("name: mine\nsteps: [0, 1, 0\nactions: {0: NA, 1: a}\n")
+    with pytest.raises(DataError) as caught:
+        load_task(path)
+    assert str(caught.value) == f"{path}: not valid YAML: line 3, column 8: expected ',' or ']', but got ':'"

@@ -9,7 +9,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, field_validator, model_validator
 
-from stagetrack.errors import DataError
+from stagetrack.errors import DataError, yaml_problem
 from stagetrack.splits import SplitKind
 from stagetrack.task import OutsideClasses
 from stagetrack.trackers import TRACKERS, parse_method
@@ -134,7 +134,7 @@ def read_options(path: Path | None) -> dict[str, Any]:
         except UnicodeDecodeError as error:
             raise DataError(f"{path}: not UTF-8 text (byte {error.start})") from None
         except yaml.YAMLError as error:
-            raise DataError(f"{path}: not valid YAML: {error}") from error
+            raise DataError(f"{path}: not valid YAML: {yaml_problem(error)}") from None
         if not isinstance(raw, dict):
             raise DataError(f"{path}: expected a mapping of option: value")
     return raw

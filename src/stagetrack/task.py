@@ -17,7 +17,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, ValidationInfo, field_validator
 
-from stagetrack.errors import DataError
+from stagetrack.errors import DataError, yaml_problem
 
 NULL = 0
 #: What :meth:`Task.action_probabilities` may do with a recognizer's classes outside the task: leave them out, or count them as null.
@@ -192,8 +192,10 @@ def _task_from_file(path: Path) -> Task:
         raise DataError(f"{path}: not UTF-8 text (byte {error.start})") from None
     try:
         raw = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as error:
-        raise DataError(f"{path}: not valid {path.suffix.lstrip('.').upper()}: {error}") from error
+    except json.JSONDecodeError as error:
+        raise DataError(f"{path}: not valid JSON: {error}") from None
+    except yaml.YAMLError as error:
+        raise DataError(f"{path}: not valid YAML: {yaml_problem(error)}") from None
     try:
         return Task.model_validate(raw)
     except ValidationError as error:

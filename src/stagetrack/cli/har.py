@@ -202,15 +202,17 @@ def _recognizer_params(layout: str, pairs: Optional[list[str]], path: Optional[P
     """Recognizer parameters from a YAML file and ``NAME=VALUE`` options (which win), checked by name."""
     import yaml
 
-    from stagetrack.errors import DataError
+    from stagetrack.errors import DataError, yaml_problem
     from stagetrack.recognition import SkeletonRecognizer
 
     settings: dict[str, Any] = {}
     if path is not None:
         try:
             settings = yaml.safe_load(path.read_text()) or {}
-        except (OSError, yaml.YAMLError) as error:
-            raise DataError(f"{path}: cannot read recognizer parameters ({error})") from error
+        except OSError as error:
+            raise DataError(f"{path}: cannot read recognizer parameters ({error.strerror})") from error
+        except yaml.YAMLError as error:
+            raise DataError(f"{path}: recognizer parameters are not valid YAML: {yaml_problem(error)}") from None
         if not isinstance(settings, dict):
             raise DataError(f"{path}: expected a mapping of parameter: value")
     known = SkeletonRecognizer().get_params()

@@ -199,8 +199,11 @@ def _read_int_table(path: Path, n_columns: int, expected: str) -> np.ndarray:
     if table is None or table.shape != (len(lines), n_columns):
         # The fast parser's messages count rows inconsistently; find the offending line ourselves.
         row = re.compile(r"\s*[+-]?\d+" + r"\s+[+-]?\d+" * (n_columns - 1) + r"\s*")
-        number, line = next(((n, l) for n, l in enumerate(lines, start=1) if not row.fullmatch(l)), (None, ""))
-        where = f"line {number}: got {line!r}" if number else "an integer is out of range"
+        number, line = next((
+            (n, l) for n, l in enumerate(lines, start=1)
+            if not row.fullmatch(l) or any(abs(int(v)) >= 2**63 for v in l.split())  # beyond int64
+        ), (None, ""))
+        where = f"line {number}: got {line!r}" if number else "cannot read it as a table of integers"
         raise DataError(f"{path}: {where}; expected {expected}")
     return table
 
