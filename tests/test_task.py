@@ -168,9 +168,16 @@ def test_a_task_value_that_would_be_misread_is_an_error(tmp_path, text, message)
         load_task(path)
 
 
-def test_a_yaml_syntax_error_is_one_line_with_its_line_and_column(tmp_path):
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        ("steps: [0, 1, 0\nactions: {0: NA, 1: a}\n", "line 3, column 8: expected ',' or ']', but got ':'"),
+        ("actions: {0: NA, 1: a, 1: b}\nsteps: [0, 1, 0]\n", "line 2, column 24: key 1 appears twice"),  # not the last value
+    ],
+)
+def test_a_yaml_error_is_one_line_with_its_line_and_column(tmp_path, text, problem):
     path = tmp_path / "task.yaml"
-    path.write_text("name: mine\nsteps: [0, 1, 0\nactions: {0: NA, 1: a}\n")
+    path.write_text("name: mine\n" + text)
     with pytest.raises(DataError) as caught:
         load_task(path)
-    assert str(caught.value) == f"{path}: not valid YAML: line 3, column 8: expected ',' or ']', but got ':'"
+    assert str(caught.value) == f"{path}: not valid YAML: {problem}"

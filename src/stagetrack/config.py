@@ -9,10 +9,11 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, field_validator, model_validator
 
-from stagetrack.errors import DataError, yaml_problem
+from stagetrack.errors import DataError
 from stagetrack.splits import SplitKind
 from stagetrack.task import OutsideClasses
 from stagetrack.trackers import TRACKERS, parse_method
+from stagetrack.yaml_files import load_yaml, yaml_problem
 
 PAPER_METHODS = ["baseline", "baseline-prob", "hmm", "hmm-viterbi", "task-lstm", "action-lstm"]
 #: Methods of stagetrack's own, beyond the paper's; the tables list them after the paper's.
@@ -128,7 +129,7 @@ def read_options(path: Path | None) -> dict[str, Any]:
     raw: dict[str, Any] = {}
     if path is not None:
         try:
-            raw = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+            raw = load_yaml(path.read_text(encoding="utf-8")) or {}
         except OSError as error:
             raise DataError(f"{path}: cannot read configuration ({error.strerror})") from error
         except UnicodeDecodeError as error:

@@ -17,7 +17,8 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, ValidationInfo, field_validator
 
-from stagetrack.errors import DataError, yaml_problem
+from stagetrack.errors import DataError
+from stagetrack.yaml_files import load_yaml, yaml_problem
 
 NULL = 0
 #: What :meth:`Task.action_probabilities` may do with a recognizer's classes outside the task: leave them out, or count them as null.
@@ -191,7 +192,7 @@ def _task_from_file(path: Path) -> Task:
     except UnicodeDecodeError as error:
         raise DataError(f"{path}: not UTF-8 text (byte {error.start})") from None
     try:
-        raw = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+        raw = json.loads(text) if path.suffix == ".json" else load_yaml(text)
     except json.JSONDecodeError as error:
         raise DataError(f"{path}: not valid JSON: {error}") from None
     except yaml.YAMLError as error:

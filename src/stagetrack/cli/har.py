@@ -202,13 +202,14 @@ def _recognizer_params(layout: str, pairs: Optional[list[str]], path: Optional[P
     """Recognizer parameters from a YAML file and ``NAME=VALUE`` options (which win), checked by name."""
     import yaml
 
-    from stagetrack.errors import DataError, yaml_problem
+    from stagetrack.errors import DataError
     from stagetrack.recognition import SkeletonRecognizer
+    from stagetrack.yaml_files import load_yaml, yaml_problem
 
     settings: dict[str, Any] = {}
     if path is not None:
         try:
-            settings = yaml.safe_load(path.read_text()) or {}
+            settings = load_yaml(path.read_text()) or {}
         except OSError as error:
             raise DataError(f"{path}: cannot read recognizer parameters ({error.strerror})") from error
         except yaml.YAMLError as error:
