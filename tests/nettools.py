@@ -1,4 +1,6 @@
-"""Test helpers for the neural trackers."""
+"""Test helpers for the trackers of the protocol tests, the neural ones above all."""
+
+import numpy as np
 
 #: The trackers whose networks :func:`randomize` redraws.
 NEURAL = ("task-lstm", "action-lstm", "trial-lstm")
@@ -21,3 +23,9 @@ def randomize(tracker, scale: float = 3.0) -> None:
         for parameter in tracker.model_.parameters():
             parameter.copy_(torch.randn(parameter.shape, generator=generator) * scale)
     tracker._use(tracker.model_)
+
+
+def assert_changes_step(tracker, observations) -> None:
+    """Fail unless ``tracker`` changes step at least :data:`MIN_STEP_CHANGES` times on ``observations``."""
+    changes = (np.diff(tracker.predict(observations)) != 0).sum()
+    assert changes >= MIN_STEP_CHANGES, f"{tracker.name} changes step {changes} times: the checks below would see nothing"

@@ -111,6 +111,9 @@ def test_class_ids_outside_the_task_count_as_null(side_table):
     station = Station("s1", make_tracker("baseline", fitted), publish_every_frame=True)
     assert station.observe(obs(0, action=999)).action == 0
     assert station.counts["outside_task"] == 1 and station.counts["processed"] == 1
+    with pytest.raises(LateFrame):
+        station.observe(obs(0, action=999))  # dropped, so not counted as taken
+    assert station.counts["outside_task"] == 1
 
 
 def test_snapshot_resumes_at_the_same_step_and_continues_as_one_run(side_table):

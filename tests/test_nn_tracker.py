@@ -9,7 +9,7 @@ import pytest
 pytestmark = pytest.mark.nn
 torch = pytest.importorskip("torch")
 
-from nettools import MIN_STEP_CHANGES, randomize  # noqa: E402
+from nettools import assert_changes_step, randomize  # noqa: E402
 from stagetrack.durations import fit_durations  # noqa: E402
 from stagetrack.errors import DataError  # noqa: E402
 from stagetrack.observations import add_noise  # noqa: E402
@@ -50,8 +50,7 @@ def tracker(request, toy):
     fitted, train, _ = toy
     tracker = make_tracker(method, fitted, **tiny(method, inference=inference)).fit(train)
     randomize(tracker)
-    changes = (np.diff(run(tracker, toy[2])) != 0).sum()
-    assert changes >= MIN_STEP_CHANGES, f"{method} changes step {changes} times: the checks below would see nothing"
+    assert_changes_step(tracker, toy[2])
     return tracker
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from stagetrack.errors import DataError
 
-from nettools import MIN_STEP_CHANGES, NEURAL, randomize
+from nettools import NEURAL, assert_changes_step, randomize
 from stagetrack.durations import fit_durations
 from stagetrack.observations import add_noise
 from stagetrack.task import Task
@@ -73,8 +73,7 @@ def online_tracker(name: str):
 @pytest.fixture(scope="module", params=ONLINE)
 def tracker(request):
     tracker = online_tracker(request.param)
-    changes = (np.diff(run(tracker, OBSERVATIONS)) != 0).sum()
-    assert changes >= MIN_STEP_CHANGES, f"{tracker.name} changes step {changes} times: the checks below would see nothing"
+    assert_changes_step(tracker, OBSERVATIONS)
     return tracker
 
 

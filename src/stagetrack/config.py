@@ -6,14 +6,13 @@ import os
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, field_validator, model_validator
 
 from stagetrack.errors import DataError
 from stagetrack.splits import SplitKind
 from stagetrack.task import OutsideClasses
 from stagetrack.trackers import TRACKERS, parse_method
-from stagetrack.yaml_files import load_yaml, yaml_problem
+from stagetrack.yaml_files import read_yaml
 
 PAPER_METHODS = ["baseline", "baseline-prob", "hmm", "hmm-viterbi", "task-lstm", "action-lstm"]
 #: Methods of stagetrack's own, beyond the paper's; the tables list them after the paper's.
@@ -128,14 +127,7 @@ def read_options(path: Path | None) -> dict[str, Any]:
     """The options of a YAML configuration file ({} for None); a one-line DataError if it is not a mapping."""
     raw: dict[str, Any] = {}
     if path is not None:
-        try:
-            raw = load_yaml(path.read_text(encoding="utf-8")) or {}
-        except OSError as error:
-            raise DataError(f"{path}: cannot read configuration ({error.strerror})") from error
-        except UnicodeDecodeError as error:
-            raise DataError(f"{path}: not UTF-8 text (byte {error.start})") from None
-        except yaml.YAMLError as error:
-            raise DataError(f"{path}: not valid YAML: {yaml_problem(error)}") from None
+        raw = read_yaml(path, "configuration") or {}
         if not isinstance(raw, dict):
             raise DataError(f"{path}: expected a mapping of option: value")
     return raw

@@ -3,4 +3,3 @@
 
 class DataError(ValueError):
     """Input that stagetrack cannot use; the message says where and why."""
-

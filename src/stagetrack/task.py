@@ -14,11 +14,10 @@ from pathlib import Path
 from typing import Annotated, Literal, get_args
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, ValidationInfo, field_validator
 
 from stagetrack.errors import DataError
-from stagetrack.yaml_files import load_yaml, yaml_problem
+from stagetrack.yaml_files import read_text, read_yaml
 
 NULL = 0
 #: What :meth:`Task.action_probabilities` may do with a recognizer's classes outside the task: leave them out, or count them as null.
@@ -185,18 +184,13 @@ def builtin_tasks(dataset: str | None = None) -> list[Task]:
 
 
 def _task_from_file(path: Path) -> Task:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise DataError(f"{path}: cannot read task file ({error.strerror})") from error
-    except UnicodeDecodeError as error:
-        raise DataError(f"{path}: not UTF-8 text (byte {error.start})") from None
-    try:
-        raw = json.loads(text) if path.suffix == ".json" else load_yaml(text)
-    except json.JSONDecodeError as error:
-        raise DataError(f"{path}: not valid JSON: {error}") from None
-    except yaml.YAMLError as error:
-        raise DataError(f"{path}: not valid YAML: {yaml_problem(error)}") from None
+    if path.suffix == ".json":
+        try:
+            raw = json.loads(read_text(path, "task file"))
+        except json.JSONDecodeError as error:
+            raise DataError(f"{path}: not valid JSON: {error}") from None
+    else:
+        raw = read_yaml(path, "task file")
     try:
         return Task.model_validate(raw)
     except ValidationError as error:

@@ -1,10 +1,14 @@
-"""YAML as stagetrack's files are read: safe, a key at most once per mapping, errors on one line."""
+"""The files a user writes (tasks, configurations, parameters): UTF-8 text, and YAML read safely with a
+key at most once per mapping; every failure is one line naming the file."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import yaml
+
+from stagetrack.errors import DataError
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):
@@ -30,3 +34,21 @@ def yaml_problem(error: yaml.YAMLError) -> str:
     mark = getattr(error, "problem_mark", None)
     problem = getattr(error, "problem", None) or str(error).splitlines()[0]
     return problem if mark is None else f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
+
+
+def read_text(path: Path, what: str) -> str:
+    """A file's UTF-8 text; ``what`` says what the file should be, for the one-line DataError."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except OSError as error:
+        raise DataError(f"{path}: cannot read {what} ({error.strerror})") from error
+    except UnicodeDecodeError as error:
+        raise DataError(f"{path}: not UTF-8 text (byte {error.start})") from None
+
+
+def read_yaml(path: Path, what: str) -> Any:
+    """The document of a YAML file (see :func:`read_text`); bad syntax or a repeated key is a one-line DataError."""
+    try:
+        return load_yaml(read_text(path, what))
+    except yaml.YAMLError as error:
+        raise DataError(f"{path}: not valid YAML: {yaml_problem(error)}") from None

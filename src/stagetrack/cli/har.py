@@ -204,16 +204,11 @@ def _recognizer_params(layout: str, pairs: Optional[list[str]], path: Optional[P
 
     from stagetrack.errors import DataError
     from stagetrack.recognition import SkeletonRecognizer
-    from stagetrack.yaml_files import load_yaml, yaml_problem
+    from stagetrack.yaml_files import read_yaml
 
     settings: dict[str, Any] = {}
     if path is not None:
-        try:
-            settings = load_yaml(path.read_text()) or {}
-        except OSError as error:
-            raise DataError(f"{path}: cannot read recognizer parameters ({error.strerror})") from error
-        except yaml.YAMLError as error:
-            raise DataError(f"{path}: recognizer parameters are not valid YAML: {yaml_problem(error)}") from None
+        settings = read_yaml(path, "recognizer parameters") or {}
         if not isinstance(settings, dict):
             raise DataError(f"{path}: expected a mapping of parameter: value")
     known = SkeletonRecognizer().get_params()

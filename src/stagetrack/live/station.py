@@ -110,6 +110,9 @@ class Station:
             except DataError:
                 self.counts["invalid"] += 1
                 raise
+            if message.action is not None and message.action not in self._action_index:
+                # Taken as null, as the benchmarks take it, but counted: a recognizer may be on another vocabulary.
+                self.counts["outside_task"] += 1
             if self.frame is not None:
                 self.counts["missed_frames"] += message.frame - self.frame - 1
             self.frame, self.obs_timestamp, self.action = message.frame, message.timestamp, action
@@ -128,11 +131,7 @@ class Station:
     def _observation(self, message: ObsMessage) -> tuple[int | np.ndarray, int]:
         """The tracker's observation and the action index it stands for (a vector's most probable)."""
         if message.action is not None:
-            action = self._action_index.get(message.action)
-            if action is None:
-                # Taken as null, as the benchmarks take it, but counted: a recognizer may be on another vocabulary.
-                self.counts["outside_task"] += 1
-                action = 0
+            action = self._action_index.get(message.action, 0)
             return action, action
         probs = np.asarray(message.probs, dtype=np.float64)
         if probs.shape != (self.task.n_actions,):
