@@ -18,7 +18,7 @@ zenoh = pytest.importorskip("zenoh", reason="the live extra (eclipse-zenoh) is n
 
 from stagetrack.cli.live import free_port  # noqa: E402
 from stagetrack.live.config import ZenohSettings  # noqa: E402
-from stagetrack.live.schema import StateMessage, alive_key, parse_state  # noqa: E402
+from stagetrack.live.schema import StateMessage, alive_key, parse_state, state_key  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -50,6 +50,20 @@ def wait_until(condition: Callable[[], bool], timeout_s: float = 10.0, what: str
         if time.monotonic() > deadline:
             pytest.fail(f"timed out after {timeout_s} s waiting for {what}")
         time.sleep(0.02)
+
+
+def wait_for_states(session, stations: list[str], timeout_s: float) -> dict[str, StateMessage]:
+    """Query the current state of ``stations`` until each has answered or ``timeout_s`` has passed."""
+    found: dict[str, StateMessage] = {}
+    deadline = time.monotonic() + timeout_s
+    while len(found) < len(stations) and time.monotonic() < deadline:
+        for name in (s for s in stations if s not in found):
+            for reply in session.get(state_key(name), target=zenoh.QueryTarget.ALL, timeout=0.5):
+                if reply.ok is not None:
+                    found[name] = parse_state(reply.ok.payload.to_bytes(), state_key(name))
+        if len(found) < len(stations):
+            time.sleep(0.05)
+    return found
 
 
 def wait_alive(session, station: str, timeout_s: float = 15.0) -> None:

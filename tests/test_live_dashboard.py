@@ -6,10 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from livetools import REPO, client, endpoint, service_process, wait_alive, wait_until
+from livetools import REPO, client, endpoint, service_process, wait_alive, wait_for_states, wait_until
 from stagetrack.cli.live import free_port
 from stagetrack.live.replay import Recording, replay
-from stagetrack.live.service import wait_for_states
 
 pytestmark = [pytest.mark.live, pytest.mark.realdata]
 

@@ -5,9 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from livetools import StateLog, client, endpoint, service_process, steps_per_frame, stop, wait_alive, wait_until
+from livetools import StateLog, client, endpoint, service_process, steps_per_frame, stop, wait_alive, wait_for_states, wait_until
 from stagetrack.live.replay import Recording, replay
-from stagetrack.live.service import wait_for_states
 from stagetrack.trackers import make_tracker
 
 pytestmark = [pytest.mark.live, pytest.mark.realdata]

@@ -6,13 +6,13 @@ import time
 import numpy as np
 import pytest
 
-from livetools import StateLog, client, endpoint, network, steps_per_frame, wait_alive, wait_until, zenoh
+from livetools import StateLog, client, endpoint, network, steps_per_frame, wait_alive, wait_for_states, wait_until, zenoh
 from stagetrack.datasets import open_data
 from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
 from stagetrack.durations import fit_durations
 from stagetrack.live.config import ServeConfig
 from stagetrack.live.replay import Recording, replay
-from stagetrack.live.service import Service, wait_for_states
+from stagetrack.live.service import Service
 from stagetrack.trackers import make_tracker
 
 pytestmark = pytest.mark.live

@@ -128,7 +128,7 @@ class Task(BaseModel):
         sums them into null, as :meth:`action_index` maps such an id. Left out, they scored higher
         on the development folds for every tracker that reads probabilities (README, "How a
         probability vector is read"): a recognizer spreads a little probability over every class
-        it is unsure between, and summed over the 28 classes outside a Lack task that spread
+        it is unsure between, and summed over the 27 to 29 classes outside a Lack task that spread
         turned uncertainty into evidence for null. Bad input is a one-line :class:`DataError`
         beginning with ``where``.
         """

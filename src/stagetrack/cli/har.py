@@ -75,7 +75,7 @@ def har_train(
     from stagetrack.recognition.recognizer import SkeletonRecognizer
     from stagetrack.splits import split_tasks
 
-    folder, trials, classes = _open(data, layout, tasks, pose_root)
+    folder, trials, classes = _open(data, layout, tasks)
     splits = split_tasks(trials, split, seed)
     train = [t for s in splits.values() for t in s.train]
     validation = [t for s in splits.values() for t in s.validation]
@@ -115,7 +115,7 @@ def har_predict(
     from stagetrack.recognition.recognizer import SkeletonRecognizer
 
     recognizer = SkeletonRecognizer.load(model)
-    folder, found, classes = _open(data, recognizer.layout, tasks, pose_root)
+    folder, found, classes = _open(data, recognizer.layout, tasks)
     wanted = csv_list(trials)
     if wanted is not None:
         missing = sorted(set(wanted) - set(_names(found)))
@@ -150,7 +150,7 @@ def har_crossval(
     from stagetrack.recognition.crossval import leave_one_trial_out
     from stagetrack.run_folder import write_measurements
 
-    folder, trials, classes = _open(data, layout, tasks, pose_root)
+    folder, trials, classes = _open(data, layout, tasks)
     skeletons = _read_skeletons(folder, trials, layout, pose_root)
     settings = _recognizer_params(layout, param, params)
     result = leave_one_trial_out(
@@ -170,7 +170,7 @@ def har_crossval(
     console.print(f"next: stagetrack bench har --data {data} --predictions {out / 'predictions' / name}", highlight=False)
 
 
-def _open(data: Path, layout: str, tasks: Optional[str], pose_root: Optional[Path]):
+def _open(data: Path, layout: str, tasks: Optional[str]):
     """The data folder, its trials of the layout's dataset (or of ``tasks``) and that dataset's classes."""
     from stagetrack.datasets import open_data
     from stagetrack.errors import DataError

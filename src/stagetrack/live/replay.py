@@ -32,15 +32,14 @@ class Recording:
     observations: np.ndarray
     source: str
 
-    def messages(self, start: float | None = None) -> Iterator[ObsMessage]:
-        """One message per frame; timestamps from ``start`` at the trial's fps (``None``: left at 0, set on sending)."""
+    def messages(self) -> Iterator[ObsMessage]:
+        """One message per frame, its timestamp left at 0 (set on sending)."""
         task = self.trial.task
         for frame, observation in enumerate(self.observations):
-            timestamp = 0.0 if start is None else start + frame / self.trial.fps
             if np.ndim(observation) == 0:
-                yield ObsMessage(timestamp=timestamp, frame=frame, action=task.action_ids[int(observation)], trial=self.trial.name)
+                yield ObsMessage(timestamp=0.0, frame=frame, action=task.action_ids[int(observation)], trial=self.trial.name)
             else:
-                yield ObsMessage(timestamp=timestamp, frame=frame, probs=observation.tolist(), trial=self.trial.name)
+                yield ObsMessage(timestamp=0.0, frame=frame, probs=observation.tolist(), trial=self.trial.name)
 
 
 def recorded_trial(data: Path, trial_name: str, predictions: str | None, soft: bool = False, noise: float | None = None) -> Recording:

@@ -15,7 +15,6 @@ import json
 import logging
 import sys
 import threading
-import time
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -312,21 +311,3 @@ def selected_stations(config: ServeConfig) -> list:
     if not served:
         raise DataError(f"select {config.select!r} matches none of the stations {[s.name for s in config.stations]}")
     return served
-
-
-def wait_for_states(session, stations: list[str], timeout_s: float) -> dict[str, StateMessage]:
-    """Query the current state of ``stations`` until each has answered or ``timeout_s`` has passed."""
-    import zenoh
-
-    from stagetrack.live.schema import parse_state
-
-    found: dict[str, StateMessage] = {}
-    deadline = time.monotonic() + timeout_s
-    while len(found) < len(stations) and time.monotonic() < deadline:
-        for name in (s for s in stations if s not in found):
-            for reply in session.get(state_key(name), target=zenoh.QueryTarget.ALL, timeout=0.5):
-                if reply.ok is not None:
-                    found[name] = parse_state(reply.ok.payload.to_bytes(), state_key(name))
-        if len(found) < len(stations):
-            time.sleep(0.05)
-    return found

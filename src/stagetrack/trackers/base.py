@@ -78,8 +78,6 @@ class Tracker(ABC):
     name: ClassVar[str]
     #: False for reference decoders that look at the whole trial; they only support :meth:`predict`.
     online: ClassVar[bool] = True
-    #: True for trackers whose :meth:`estimate` fills confidence and remaining times.
-    forecasts: ClassVar[bool] = False
     #: Attributes that make up the per-trial state, restored by :meth:`set_state` (``step_`` always is).
     state_fields: ClassVar[tuple[str, ...]] = ()
 

@@ -111,7 +111,6 @@ class HSMM(Tracker):
     """
 
     name = "hsmm"
-    forecasts = True
     state_fields = ("posterior_", "previous_", "n_frames_", "confidence_", "window_posteriors_", "window_likelihoods_")
 
     def __init__(

@@ -75,7 +75,7 @@ class PhaseChain:
             overtime = 0.0
         else:
             phases, exit_p = negative_binomial_phases(mean_frames, std_frames, max_phases)
-        # The last step absorbs: one state that never leaves.
+        # The last step lasts to the end of the trial: no duration to model, so one state that never leaves.
         phases[-1] = 1
         extra = 1 if overtime > 0 else 0
         sizes = phases + extra
