@@ -390,6 +390,8 @@ def main(argv: list[str] | None = None) -> int:
             stale = [m.group("spec") for m in regions(text) if render(m.group("spec"), args.readme.parent) != m.group("body")]
             print(f"{args.readme}: regions differ from their runs: {'; '.join(stale)}", file=sys.stderr)
             return 1
+        else:
+            print(f"{args.readme}: all {len(regions(text))} regions agree with their runs")
     return 0
 
 

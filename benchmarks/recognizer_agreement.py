@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> None:
                 per_action = ", ".join(f"{task.action_names[a]} {100 * r:.0f}" for a, r in enumerate(recall) if r == r)
                 rows.append({"recognizer": name, "input": kind,
                              "task": task_name, "frames agreeing (%)": 100 * share, "per action (%)": per_action})
-                print(f"| {name} | {rows[-1]['input']} | {task_name} | {100 * share:.0f} | {per_action} |")
+                print(f"| {name} | {rows[-1]['input']} | {task_name} | {100 * share:.1f} | {per_action} |")
     command = script_command(__file__, sys.argv[1:])
     print(f"\ncommand: {command}")
     if args.out is not None:

@@ -1,8 +1,10 @@
 """The command line: a bad option value is one line naming the flag, with exit status 2; --help shows defaults."""
 
 import re
+from importlib import metadata
 
 import pytest
+import typer
 from typer.testing import CliRunner
 
 from stagetrack.cli import app
@@ -32,6 +34,13 @@ def run(*args):
         (["train", "--method", "baseline"], "error: --method: 'baseline' is not a network tracker (expected one of task-lstm,"),
         (["bench", "noise", "--methods", ","], "error: --methods: no method given; expected some of baseline,"),
         (["bench", "noise", "--methods", "baseline,hmm,baseline"], "error: --methods: baseline named more than once"),
+        (["bench", "noise", "--methods", "hsmm[bogus=1]"],
+         "error: --methods: method 'hsmm[bogus=1]': unexpected keyword argument 'bogus'; hsmm takes durations, evidence,"),
+        (["bench", "noise", "--methods", "baseline[x=1]"],
+         "error: --methods: method 'baseline[x=1]': unexpected keyword argument 'x'; baseline takes none"),
+        (["bench", "noise", "--methods", "hsmm[lag_s=1"],
+         "error: --methods: unknown method(s) hsmm[lag_s=1 (its bracket is not closed); expected"),
+        (["bench", "har"], "error: bench har needs --data DIR (or data: in --config)"),
     ],
 )
 def test_a_bad_option_value_is_one_line_naming_the_flag(args, message, tmp_path):
@@ -67,6 +76,7 @@ def test_a_config_file_not_utf8_or_with_a_negative_seed_is_one_line(tmp_path):
         ("tasks: []\n", "tasks must hold at least 1 value (got none)"),
         ("methods: [baseline]\nmethod_params: {hsmm: {lag_s: 1}}\n",
          "method_params names hsmm, not among the run's methods (baseline)"),
+        ("methods: [hsmm]\nmethod_params: {hsmm: {bogus: 1}}\n", "method 'hsmm': unexpected keyword argument 'bogus'; hsmm takes"),
     ],
 )
 def test_a_config_value_that_would_be_ignored_or_misread_is_an_error(tmp_path, text, message):
@@ -75,6 +85,23 @@ def test_a_config_value_that_would_be_ignored_or_misread_is_an_error(tmp_path, t
     result = run("bench", "noise", "--config", path, "--out", tmp_path)
     assert result.exit_code == 2 and result.output.startswith(f"error: {path}") and message in result.output, result.output
     assert result.output.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("jobs: 2\n", "jobs: unknown option, did you mean n_jobs? (expected some of"),
+        ("split-seeds: 2\n", "split-seeds: unknown option, did you mean split_seeds? (expected some of"),
+        ("seed: 2\n", "seed: unknown option, did you mean seeds? (expected some of"),
+        ("methods: baseline\n", "methods must be a list, e.g. [baseline] (got 'baseline')"),
+        ("noise: 0.1\n", "noise must be a list, e.g. [0.1] (got 0.1)"),
+    ],
+)
+def test_a_config_key_spelt_as_its_flag_or_a_list_given_as_one_value_says_what_was_meant(tmp_path, text, message):
+    path = tmp_path / "bench.yaml"
+    path.write_text(text)
+    result = run("bench", "noise", "--config", path, "--out", tmp_path)
+    assert result.exit_code == 2 and result.output.startswith(f"error: {path}: {message}"), result.output
 
 
 def test_a_bad_config_file_names_the_file_and_field(tmp_path):
@@ -94,20 +121,127 @@ def test_a_bad_config_file_names_the_file_and_field(tmp_path):
         (["bench", "noise"], {"--data": "synthetic trials", "--noise": "0.0,0.1,0.2,0.3,0.5", "--seeds": "3; 1 on synthetic trials",
                               "--split-seeds": "1", "--split": "random", "--models": "runs/models",
                               "--jobs": "all cores", "--methods": "all installed", "--tasks": "all"}),
-        (["bench", "har"], {"--predictions": "stgcn", "--soft": "--top1", "--models": "runs/models"}),
+        (["bench", "noise"], {"--out": "(runs/noise; runs/synthetic-noise without --data)]"}),
+        (["bench", "har"], {"--predictions": "stgcn", "--soft": "--top1", "--models": "runs/models", "--data": "(none)]",
+                            "--outside-classes": "drop", "--out": "(runs/har-<predictions>)]"}),
         (["reproduce"], {"--out": "runs/reproduce", "--models": "runs/models", "--split-seeds": "1"}),
         (["train"], {"--seed": "0", "--models": "runs/models"}),
         (["data", "calibrate"], {"--out": "print it"}),
+        (["har", "predict"], {"--trials": "(all)]", "--name": "(stgcn-<layout>, the checkpoint's layout)]"}),
     ],
 )
 def test_help_shows_every_default(command, defaults):
     helps = option_help(command)
     for flag, default in defaults.items():
         assert re.search(rf"\[default: \(?{re.escape(default)}", helps[flag]), (flag, default, helps[flag])
-    # Every option but --help says its default (or is required).
+
+
+def leaf_commands(group=None, path=()):
+    """Every command of the CLI that does something (not a group), as its words: ["bench", "noise"], ..."""
+    group = group or typer.main.get_command(app)
+    for name, command in group.commands.items():
+        if hasattr(command, "commands"):
+            yield from leaf_commands(command, (*path, name))
+        else:
+            yield [*path, name]
+
+
+@pytest.mark.parametrize("command", list(leaf_commands()), ids=" ".join)
+def test_every_option_of_every_command_shows_its_default_or_that_it_is_required(command):
+    helps = option_help(command)
+    click_command = typer.main.get_command(app)
+    for word in command:
+        click_command = click_command.commands[word]
+    flags = {param.opts[0] for param in click_command.params if param.param_type_name == "option"}
+    assert set(helps) - {"--help"} == flags, "the help parser missed an option"
     for flag, text in helps.items():
         if flag != "--help":
-            assert "[default:" in text or "[required]" in text, (flag, text)
+            assert re.search(r"\[default: [^\]]+\]|\[required\]", text), (flag, text)
+            assert not re.search(r"\(default\b|default:? [a-z0-9]+\)", text.split("[default:")[0]), (flag, text)
+
+
+@pytest.mark.parametrize("command", [[], *leaf_commands(), ["bench"], ["data"], ["tasks"], ["har"]], ids=" ".join)
+def test_help_reads_plainly_without_restructuredtext_markup(command):
+    result = CliRunner().invoke(app, [*command, "--help"])
+    assert result.exit_code == 0 and "``" not in result.output, result.output
+
+
+def test_version_prints_the_installed_version():
+    result = run("--version")
+    assert result.exit_code == 0 and result.output == f"stagetrack {metadata.version('stagetrack')}\n"
+
+
+def test_an_unknown_command_is_one_line():
+    result = run("bogus")
+    assert result.exit_code == 2 and result.output.strip().splitlines() == ["error: No such command 'bogus'."]
+
+
+@pytest.mark.parametrize(
+    ("args", "flag"),
+    [
+        (["bench", "noise", "--methods", "baseline", "--noise", "0", "--out", "{bad}"], "--out"),
+        (["bench", "noise", "--methods", "task-lstm", "--noise", "0", "--out", "{tmp}/run", "--models", "{bad}"], "--models"),
+        (["bench", "har", "--data", "{tmp}", "--methods", "baseline", "--out", "{bad}"], "--out"),
+        (["reproduce", "--methods", "baseline", "--out", "{bad}"], "--out"),
+        (["train", "--method", "task-lstm", "--models", "{bad}"], "--models"),
+        (["har", "train", "--data", "{tmp}", "--out", "{bad}"], "--out"),
+        (["har", "predict", "--data", "{tmp}", "--model", "{tmp}/none.pt", "--out", "{bad}"], "--out"),
+        (["har", "crossval", "--data", "{tmp}", "--out", "{bad}"], "--out"),
+    ],
+)
+def test_an_output_path_that_cannot_be_written_is_one_line_before_any_work(tmp_path, args, flag):
+    file = tmp_path / "afile"
+    file.write_text("x")
+    for bad in (file, file / "below"):
+        result = run(*[a.format(tmp=tmp_path, bad=bad) for a in args])
+        # reproduce names the folder of its first run, below --out.
+        problem = rf"({re.escape(str(file))} is a file; expected a folder|cannot create folder {re.escape(str(bad))}\S*: {re.escape(str(file))} is a file)"
+        assert result.exit_code == 2 and re.fullmatch(rf"error: {flag}: {problem}\n", result.output), result.output
+
+
+def test_a_bad_option_is_reported_before_any_output_folder_is_made(tmp_path):
+    result = run("reproduce", "--jobs", "0", "--out", tmp_path / "run")
+    assert result.exit_code == 2 and not (tmp_path / "run").exists(), result.output
+
+
+def test_calibrate_checks_its_output_file_before_reading_the_data(tmp_path):
+    file = tmp_path / "afile"
+    file.write_text("x")
+    for out, problem in [(file / "x.json", f"{file} is a file; expected a folder"), (tmp_path, f"{tmp_path} is a folder; expected a file name")]:
+        result = run("data", "calibrate", "--data", tmp_path, "--out", out)
+        assert result.exit_code == 2 and result.output == f"error: --out: {problem}\n", result.output
+
+
+def test_a_run_folder_named_in_the_config_file_is_checked_before_the_run(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    path = tmp_path / "bench.yaml"
+    path.write_text(f"out: {tmp_path / 'afile'}\nmethods: [baseline]\n")
+    result = run("bench", "noise", "--config", path)
+    assert result.exit_code == 2 and result.output == f"error: {path}: out: {tmp_path / 'afile'} is a file; expected a folder\n"
+
+
+def test_an_output_folder_is_created_up_front(tmp_path):
+    out = tmp_path / "new" / "predictions"
+    result = run("har", "predict", "--data", tmp_path, "--model", tmp_path / "none.pt", "--out", out)
+    assert out.is_dir(), result.output
+
+
+def test_tasks_show_prints_the_actions_and_the_steps():
+    result = run("tasks", "show", "lack_side_table")
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    assert lines[0] == "lack_side_table (Lack Side Table), 25 fps"
+    assert lines[1:5] == ["  action 0 (class 0): NA", "  action 1 (class 7): flip table", "  action 2 (class 21): pick up leg",
+                          "  action 3 (class 31): spin leg"]
+    assert lines[5] == "  step 0: NA" and lines[-1] == "  step 10: NA"
+
+
+def test_the_end_of_reproduce_prints_its_commands_unbroken(tmp_path):
+    path = tmp_path / "quick.yaml"
+    path.write_text("noise: [0]\n")
+    result = run("reproduce", "--methods", "baseline", "--config", path, "--out", tmp_path / "run")
+    assert result.exit_code == 0, result.output
+    assert "`stagetrack reproduce --data DIR` runs it on IKEA ASM with DIR/ikea_asm/predictions/stgcn.json." in result.output
 
 
 def option_help(command: list[str]) -> dict[str, str]:
@@ -120,8 +254,10 @@ def option_help(command: list[str]) -> dict[str, str]:
         if not line.lstrip().startswith("│"):
             flag = None  # outside a box (its top and bottom edges included)
             continue
-        body = line.strip().strip("│").strip()
-        start = re.match(r"(?:\*\s+)?(--[a-z][a-z-]*)", body)
+        inside = line.strip().strip("│")
+        body = inside.strip()
+        # An option's first line begins at the box's edge; its help wraps onto indented lines.
+        start = re.match(r"\s{1,4}(?:\*\s+)?(--[a-z][a-z-]*)", inside)
         if start:
             flag = start.group(1)
             helps[flag] = body

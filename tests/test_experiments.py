@@ -145,7 +145,7 @@ def test_data_inspect_reports_the_scripted_trials(shared_data):
 def test_tasks_list_and_show_a_user_task(tmp_path):
     assert "lack_tv_bench" in invoke("tasks", "list").output
     path = tmp_path / "mine.yaml"
-    path.write_text("name: mine\nactions: {0: idle, 3: screw}\nsteps: [0, 3, 3, 0]\n")
+    path.write_text("name: mine\nfps: 30\nactions: {0: idle, 3: screw}\nsteps: [0, 3, 3, 0]\n")
     assert "step 2: screw" in invoke("tasks", "show", path).output
     path.write_text("name: mine\nactions: {3: screw}\nsteps: [0, 3, 0]\n")
     result = CliRunner().invoke(app, ["tasks", "show", str(path)])

@@ -87,3 +87,17 @@ def test_the_error_table_names_the_weakest_steps_and_confusions():
     assert "| Lack Side Table | 0.3 | 0.0 / 8.3 |" in row
     assert "4: spin leg (67)" in row and "4 → 6: 50 %" in row
     assert error_table({}, {}, "hsmm") is None
+
+
+def test_the_error_table_ranks_confusions_by_the_share_it_shows_and_leaves_out_negligible_ones():
+    from stagetrack.reports.errors import error_table
+    from stagetrack.task import load_task
+
+    task = load_task("lack_side_table")
+    matrix = np.diag(np.full(task.n_steps, 1000.0))
+    matrix[2, 3] = 100.0  # more frames, but 9 % of step 2's
+    matrix[5, 4] = 50.0  # fewer frames, 33 % of step 5's (its diagonal is lowered below)
+    matrix[5, 5] = 100.0
+    matrix[7, 8] = 1.0  # 0.1 %: not worth a place
+    cell = error_table({("lack_side_table", "0.3", "hsmm"): matrix}, {task.name: task}, "hsmm").splitlines()[2].split(" | ")[-1]
+    assert cell == "5 → 4: 33 %, 2 → 3: 9 % |"

@@ -133,6 +133,23 @@ def test_silent_station_is_reported_stale_and_fresh_again(synthetic_side_table):
         assert not log.of("s1", "change")[-1].stale
 
 
+def test_only_a_station_whose_input_stopped_is_warned_about(synthetic_side_table, caplog):
+    fitted = synthetic_side_table
+    service, where = serve(["fed", "idle"], {s: make_tracker("baseline", fitted) for s in ("fed", "idle")},
+                           stale_after_s=0.3, rate_hz=20)
+    with service, client(where) as session:
+        log = StateLog(session)
+        wait_alive(session, "fed")
+        publisher = session.declare_publisher("stagetrack/fed/obs")
+        wait_until(lambda: publisher.matching_status.matching, what="the service's subscriber")
+        publisher.put(json.dumps({"timestamp": time.time(), "frame": 0, "action": 0}))
+        wait_until(lambda: log.of("fed", "stale"), what="the fed station stale")
+        # Waiting is still no input: its state says stale (as the dashboard shows it), without a warning.
+        wait_until(lambda: any(s.stale and s.frame is None for s in log.of("idle")), what="the idle station's stale state")
+    warned = [r.getMessage() for r in caplog.records if r.name == "stagetrack.live.service" and r.levelname == "WARNING"]
+    assert [m for m in warned if "stale" in m] == ["station fed is stale: no observation for 0.3 s"]
+
+
 def test_shutdown_publishes_the_final_state_of_every_station(side_tables):
     trials = side_tables[0]
     fitted = fit_durations(trials[0].task, trials)

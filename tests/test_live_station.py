@@ -171,6 +171,53 @@ def test_a_silent_station_is_reported_stale_once_then_fresh_again(side_table):
     assert fresh is not None and not fresh.stale
 
 
+def test_a_station_waits_until_its_first_input_even_when_resumed_not(side_table):
+    trial, fitted = side_table
+    station = Station("s1", make_tracker("baseline", fitted))
+    assert station.waiting()
+    station.observe(obs(0, action=0))
+    assert not station.waiting()
+    resumed = Station("s1", make_tracker("baseline", fitted))
+    resumed.restore(json.loads(json.dumps(station.snapshot())), "snap.json")
+    assert not resumed.waiting()
+
+
+def test_a_station_of_another_task_inherits_neither_fitted_nor_model(tmp_path, side_table):
+    from stagetrack.task import load_task
+
+    trials = synthetic_trials(builtin_profiles()["lack_tv_bench"], 4, seed=1)
+    fit_durations(load_task("lack_tv_bench"), trials).save(tmp_path / "tv.json")
+    plant = tmp_path / "plant.yaml"
+    plant.write_text(
+        f"tracker: {{method: baseline-prob, fitted: {tmp_path / 'tv.json'}, model: tv.pt}}\n"
+        "stations:\n"
+        "  - {name: same}\n"
+        "  - {name: named_same, tracker: {task: lack_tv_bench, method: hmm}}\n"
+        "  - {name: other, tracker: {task: lack_side_table, method: hmm, train_data: data}}\n"
+        "  - {name: own_file, tracker: {task: lack_side_table, fitted: side.json}}\n"
+        "  - {name: nothing, tracker: {task: lack_side_table}}\n"
+    )
+    config = load_serve_config(plant)
+    spec = {s.name: s for s in config.stations}
+    for name in ("same", "named_same"):
+        assert config.tracker_spec(spec[name]).fitted == tmp_path / "tv.json"
+        assert str(config.tracker_spec(spec[name]).model) == "tv.pt"
+    other = config.tracker_spec(spec["other"])
+    assert (other.task, other.fitted, other.model, other.method) == ("lack_side_table", None, None, "hmm")
+    assert str(config.tracker_spec(spec["own_file"]).fitted) == "side.json"
+    with pytest.raises(DataError, match="station nothing: invalid tracker: .*give 'fitted'.*"
+                       r"\(the default tracker's fitted and model are of task 'lack_tv_bench': not inherited\)"):
+        config.tracker_spec(spec["nothing"])
+    named = load_serve_config(None, tracker={"task": "lack_tv_bench", "train_data": "data", "fitted": "tv.json"},
+                              stations=[{"name": "s", "tracker": {"task": "lack_side_table"}}])
+    kept = named.tracker_spec(named.stations[0])
+    assert (kept.task, kept.fitted, str(kept.train_data)) == ("lack_side_table", None, "data")
+    unknown = load_serve_config(None, tracker={"fitted": str(tmp_path / "tv.json")},
+                                stations=[{"name": "s", "tracker": {"task": "nope"}}])
+    with pytest.raises(DataError, match="station s: unknown task 'nope'"):
+        unknown.tracker_spec(unknown.stations[0])
+
+
 def test_serve_config_from_yaml_and_flags(tmp_path):
     path = tmp_path / "plant.yaml"
     path.write_text("tracker: {method: hmm, task: lack_side_table, train_data: data}\n"

@@ -35,6 +35,22 @@ def test_python_example_runs_from_any_folder_and_maps_class_ids_to_action_indice
     assert not np.array_equal(names["class_ids"], trial.actions)  # the ids are not the indices themselves
 
 
+def test_hsmm_example_runs_from_the_project_root_and_reports_the_time_left(tmp_path, monkeypatch, capsys):
+    example = re.search(r"```python\n(.*?)```", section("hsmm: duration-aware tracking with the time left"), re.S).group(1)
+    # Its data path is relative to the project's root; the model it saves goes to a scratch folder.
+    example = example.replace('"../shared/data', f'"{ROOT.parent / "shared" / "data"}')
+    monkeypatch.chdir(tmp_path)
+    names: dict = {}
+    exec(compile(example, "README.md", "exec"), names)
+    estimate = names["tracker"].estimate()
+    assert capsys.readouterr().out == f"{estimate}\n"
+    assert estimate.step < names["fitted"].task.n_steps - 1 and estimate.step_remaining_s > 0
+    assert len(estimate.step_starts_s) == names["fitted"].task.n_steps - 1 - estimate.step
+    trial = names["trials"][12]
+    assert np.array_equal(names["same"].predict(trial.actions), names["tracker"].predict(trial.actions))
+    assert names["steps"].shape == (5000,)
+
+
 def test_quick_start_is_two_make_targets_that_exist():
     quick = re.search(r"```bash\n(.*?)```", section("Quick start"), re.S).group(1)
     commands = [line.split("#")[0].strip() for line in quick.splitlines() if line.strip()]

@@ -1,9 +1,11 @@
 """Tasks: the built-in definitions of the paper's Table I and validation of user task files."""
 
 import json
+from importlib import resources
 
 import numpy as np
 import pytest
+import yaml
 
 from stagetrack.errors import DataError
 from stagetrack.task import builtin_task_names, load_task
@@ -128,7 +130,7 @@ def test_user_task_from_yaml(tmp_path):
 )
 def test_invalid_task_files_name_the_file_and_the_field(tmp_path, content, field):
     path = tmp_path / "bad.json"
-    path.write_text(json.dumps(content))
+    path.write_text(json.dumps({"fps": 30} | content))
     with pytest.raises(DataError) as error:
         load_task(path)
     assert "bad.json" in str(error.value) and field in str(error.value)
@@ -145,7 +147,7 @@ def test_malformed_yaml_and_unknown_task(tmp_path):
 
 def test_a_task_file_with_a_negative_action_id_or_not_utf8_is_one_line(tmp_path):
     path = tmp_path / "neg.yaml"
-    path.write_text("name: neg\nactions: {0: NA, -1: a, 3: b}\nsteps: [0, -1, 3, 0]\n")
+    path.write_text("name: neg\nfps: 30\nactions: {0: NA, -1: a, 3: b}\nsteps: [0, -1, 3, 0]\n")
     with pytest.raises(DataError, match=r"neg.yaml: invalid task: actions: action ids are class ids, 0 or more; got -1"):
         load_task(path)
     path.write_bytes(b"name: caf\xe9\n")
@@ -163,9 +165,23 @@ def test_a_task_file_with_a_negative_action_id_or_not_utf8_is_one_line(tmp_path)
 )
 def test_a_task_value_that_would_be_misread_is_an_error(tmp_path, text, message):
     path = tmp_path / "task.yaml"
-    path.write_text("name: mine\n" + text)
-    with pytest.raises(DataError, match=rf"task.yaml: invalid task: {message}"):
+    path.write_text("name: mine\n" + text + ("" if "fps" in text else "fps: 30\n"))
+    with pytest.raises(DataError, match=rf"task.yaml: invalid task: {message}$"):
         load_task(path)
+
+
+@pytest.mark.parametrize("suffix", [".yaml", ".json"])
+def test_a_task_file_without_fps_is_an_error_naming_the_file_and_the_field(tmp_path, suffix):
+    path = (tmp_path / "nofps").with_suffix(suffix)
+    path.write_text(json.dumps({"name": "x", "actions": {"0": "idle", "1": "a"}, "steps": [0, 1, 0]}))
+    with pytest.raises(DataError) as caught:
+        load_task(path)
+    assert str(caught.value) == f"{path}: invalid task: fps: required, the frame rate of the task's videos (e.g. fps: 30)"
+
+
+def test_every_builtin_task_file_gives_its_fps():
+    for name in builtin_task_names():
+        assert "fps" in yaml.safe_load((resources.files("stagetrack") / "builtin" / f"{name}.yaml").read_text()), name
 
 
 @pytest.mark.parametrize(

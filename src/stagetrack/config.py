@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 import os
 from pathlib import Path
 from typing import Any, Literal
@@ -11,7 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, f
 from stagetrack.errors import DataError
 from stagetrack.splits import SplitKind
 from stagetrack.task import OutsideClasses
-from stagetrack.trackers import TRACKERS, parse_method
+from stagetrack.trackers import TRACKERS, check_params, parse_method
 from stagetrack.yaml_files import read_yaml
 
 PAPER_METHODS = ["baseline", "baseline-prob", "hmm", "hmm-viterbi", "task-lstm", "action-lstm"]
@@ -81,12 +82,15 @@ class BenchConfig(BaseModel):
     def _known_methods(cls, methods: list[str]) -> list[str]:
         unknown = [m for m in methods if not _known(m)]
         if unknown:
-            raise ValueError(f"unknown method(s) {', '.join(unknown)}; expected some of {', '.join(TRACKERS)}")
+            named = ", ".join(m + (" (its bracket is not closed)" if m.count("[") > m.count("]") else "") for m in unknown)
+            raise ValueError(f"unknown method(s) {named}; expected some of {', '.join(TRACKERS)}")
         if not methods:
             raise ValueError(f"no method given; expected some of {', '.join(TRACKERS)}")
         repeated = sorted({m for m in methods if methods.count(m) > 1})
         if repeated:
             raise ValueError(f"{', '.join(repeated)} named more than once")
+        for method in methods:
+            check_params(method, parse_method(method)[1])
         return methods
 
     @model_validator(mode="after")
@@ -94,6 +98,8 @@ class BenchConfig(BaseModel):
         unknown = sorted(set(self.method_params) - set(self.methods))
         if unknown:
             raise ValueError(f"method_params names {', '.join(unknown)}, not among the run's methods ({', '.join(self.methods)})")
+        for method, params in self.method_params.items():
+            check_params(method, parse_method(method)[1] | params)
         return self
 
     @model_validator(mode="after")
@@ -161,12 +167,24 @@ def _problem(error: dict[str, Any], path: Path | None, given: dict[str, Any]) ->
     if error["type"] == "value_error":
         return f"{name}: {error['msg'].removeprefix('Value error, ')}"
     if error["type"] == "extra_forbidden":
-        return f"{name}: unknown option (expected some of {', '.join(BenchConfig.model_fields)})"
+        return f"{name}: unknown option{_did_you_mean(field)} (expected some of {', '.join(BenchConfig.model_fields)})"
     if error["type"] == "greater_than_equal":
         problem = f"must be ≥ {error['ctx']['ge']}"
     elif error["type"] == "too_short":
         problem = f"must hold at least {error['ctx']['min_length']} value (got none)"
+    elif error["type"] == "list_type":
+        example = error["input"] if isinstance(error["input"], (int, float, str)) else "..."
+        problem = f"must be a list, e.g. [{example}]"
     else:
         problem = error["msg"].replace("Input should be", "must be")
     shown = error.get("input")
     return f"{name} {problem}" + (f" (got {shown!r})" if isinstance(shown, (int, float, str)) else "")
+
+
+def _did_you_mean(key: str) -> str:
+    """A hint for an unknown option: the field a flag's spelling (``jobs``, ``split-seeds``) or a near miss stands for."""
+    by_flag = {flag.removeprefix("--"): field for field, flag in FLAGS.items()}
+    spelled = by_flag.get(key.replace("_", "-")) or key.replace("-", "_")
+    fields = [f for f in BenchConfig.model_fields if f != "kind"]
+    close = [spelled] if spelled in fields else difflib.get_close_matches(spelled, fields, n=1, cutoff=0.75)
+    return f", did you mean {close[0]}?" if close else ""

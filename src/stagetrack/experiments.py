@@ -15,6 +15,7 @@ on the training trials' observations under that source; the others once per spli
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from collections import Counter
@@ -217,31 +218,48 @@ def fit_trackers(
     progress = progress or Progress(Console(stderr=True), enabled=False)
     groups = sorted(_fit_groups(config, splits, conditions), key=_expected_cost, reverse=True)
     trackers: dict[int, dict[str, FittedTrackers]] = {seed: {} for seed in splits}
-    trained = []
+    trained, loaded_from = [], []
     overall = progress.add("fitting trackers", total=len(groups))
     with progress.relays() as hub:
         calls = (
             delayed(_fit_group)(i, config, group, hub.relay(i, f"training {group.label}"))
             for i, group in enumerate(groups)
         )
-        for i, fitted, did_train, seconds in Parallel(n_jobs=config.n_jobs, return_as="generator_unordered")(calls):
+        for i, fitted, did_train, origin, seconds in Parallel(n_jobs=config.n_jobs, return_as="generator_unordered")(calls):
             for fit, tracker in zip(groups[i].fits, fitted):
                 trackers[groups[i].split_seed].setdefault(fit.task, {}).setdefault(fit.method, {})[fit.key] = tracker
             trained += [groups[i].label] if did_train else []
+            loaded_from += [origin] if groups[i].trains_network and not did_train else []
             if cpu_s is not None:
                 phase = f"fitting {groups[i].method}"
                 cpu_s[phase] = cpu_s.get(phase, 0.0) + seconds
             progress.update(overall, advance=1)
-    if notes is not None:
-        networks = sum(g.trains_network for g in groups)
-        if networks:
-            where = f"; saved in {config.models_dir}" if config.models_dir is not None else ""
-            notes.append(f"networks: {len(trained)} trained, {networks - len(trained)} loaded{where}")
+    if notes is not None and any(g.trains_network for g in groups):
+        notes.append(networks_note(len(trained), loaded_from, config.models_dir))
     # Tasks and methods in the configured order, whatever order the groups finished in.
     return {
         seed: {name: {m: by_task[name][m] for m in config.methods} for name in splits[seed] if name in by_task}
         for seed, by_task in trackers.items()
     }
+
+
+def networks_note(trained: int, loaded_from: Sequence[Path | None], models_dir: Path | None) -> str:
+    """The run's line on its networks: how many were trained (and where saved), how many loaded and from where.
+
+    ``loaded_from`` holds the folder of every network loaded; it begins "networks: N trained, M loaded",
+    which ``benchmarks/readme_tables.py`` reads.
+    """
+    counts = Counter(_shown_path(folder) for folder in loaded_from if folder is not None)
+    sources = ", ".join(f"{n} from {folder}" for folder, n in counts.items())
+    where = f" from {next(iter(counts))}" if len(counts) == 1 else f" ({sources})" if counts else ""
+    saved = f"; saved in {models_dir}" if trained and models_dir is not None else ""
+    return f"networks: {trained} trained, {len(loaded_from)} loaded{where}{saved}"
+
+
+def _shown_path(folder: Path) -> str:
+    """A folder as the user would type it: relative to the working folder when inside it."""
+    relative = os.path.relpath(folder)
+    return folder.as_posix() if relative.startswith("..") else Path(relative).as_posix()
 
 
 def _fit_groups(config: BenchConfig, splits: SplitsBySeed, conditions: Sequence[InputSource]) -> Iterator[_FitGroup]:
@@ -285,10 +303,15 @@ def _expected_cost(group: _FitGroup) -> tuple[bool, int]:
 
 def _fit_group(
     index: int, config: BenchConfig, group: _FitGroup, relay: Relay
-) -> tuple[int, list[Tracker], bool, float]:
-    """Fit a group's trackers one after another (in a worker process); also whether a network was trained, and the CPU seconds."""
+) -> tuple[int, list[Tracker], bool, Path | None, float]:
+    """Fit a group's trackers one after another (in a worker process).
+
+    Also whether a network was trained, the folder a saved network was found in (None if none),
+    and the CPU seconds.
+    """
     started = time.process_time()
     _one_torch_thread()
+    origin = _saved_network(config, group) if group.trains_network else None
     steps: list[int] = []
     with _reporting_training(group.trains_network, relay, steps):
         fitted = [
@@ -296,7 +319,19 @@ def _fit_group(
                      group.split_seed, fit.source)
             for fit in group.fits
         ]
-    return index, fitted, bool(steps), time.process_time() - started
+    return index, fitted, bool(steps), origin, time.process_time() - started
+
+
+def _saved_network(config: BenchConfig, group: _FitGroup) -> Path | None:
+    """The folder that holds the saved network of a group's first fit (the others share its training), or None."""
+    if config.models_dir is None:
+        return None
+    from stagetrack.nn.store import SHIPPED_MODELS, model_file
+
+    fit = group.fits[0]
+    tracker = make_tracker(fit.method, group.durations[fit.task], **config.method_params.get(fit.method, {}))
+    path, _ = model_file(tracker, group.train, config.models_dir, fit.source)
+    return next((folder for folder in (path.parent, SHIPPED_MODELS) if (folder / path.name).exists()), None)
 
 
 @contextmanager

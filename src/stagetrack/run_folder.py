@@ -9,7 +9,7 @@ Layout::
     segments.md        edit score, F1@{10,25,50}, start delay, backward jumps
     forecasts.md/.csv  (trackers with a confidence) time-left errors and calibration
     ablations.md       (runs with hsmm variants) every variant's F1 beside the full hsmm
-    errors.md          (runs with hsmm) its weakest steps and commonest confusions, per task and condition
+    errors.md          (runs with hsmm) its weakest steps and largest confusions, per task and condition
     reliability.png    (trackers with a confidence) accuracy against confidence, per condition
     f1_vs_lag.png      (runs with lagged hsmm variants) F1 against the fixed lag
     report.md          all of the above with the plots

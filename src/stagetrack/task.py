@@ -191,10 +191,17 @@ def _task_from_file(path: Path) -> Task:
             raise DataError(f"{path}: not valid JSON: {error}") from None
     else:
         raw = read_yaml(path, "task file")
+    # The model's default frame rate serves tasks built in code; a file must say its videos' rate.
+    problems = []
     try:
-        return Task.model_validate(raw)
+        task = Task.model_validate(raw)
     except ValidationError as error:
-        raise DataError(f"{path}: invalid task: {describe_validation_error(error)}") from error
+        problems.append(describe_validation_error(error))
+    if isinstance(raw, dict) and "fps" not in raw:
+        problems.append("fps: required, the frame rate of the task's videos (e.g. fps: 30)")
+    if problems:
+        raise DataError(f"{path}: invalid task: {'; '.join(problems)}")
+    return task
 
 
 def describe_validation_error(error: ValidationError) -> str:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from importlib import metadata
+from typing import Annotated
+
 import typer
 
 from stagetrack.cli.bench import bench_app, reproduce
@@ -12,6 +15,24 @@ from stagetrack.cli.live import replay, serve, state
 from stagetrack.cli.train import train
 
 app = typer.Typer(cls=OneLineErrors, no_args_is_help=True, pretty_exceptions_enable=False, help=__doc__)
+
+
+def print_version(wanted: bool) -> None:
+    """Typer callback of ``--version``: print ``stagetrack <version>`` and stop."""
+    if wanted:
+        print(f"stagetrack {metadata.version('stagetrack')}")
+        raise typer.Exit()
+
+
+@app.callback(help=__doc__)
+def main(
+    version: Annotated[
+        bool, typer.Option("--version", help="print the version and exit", callback=print_version, is_eager=True)
+    ] = False,
+) -> None:
+    """The command group (its help is the module's)."""
+
+
 app.add_typer(bench_app, name="bench")
 app.add_typer(data_app, name="data")
 app.add_typer(tasks_app, name="tasks")

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from rich.markup import escape
 
 from stagetrack.cli.common import (
     ConfigOption,
@@ -13,7 +14,6 @@ from stagetrack.cli.common import (
     JobsOption,
     MethodsOption,
     ModelsOption,
-    OutOption,
     SplitOption,
     SplitSeedsOption,
     TasksOption,
@@ -21,15 +21,29 @@ from stagetrack.cli.common import (
     config_default,
     console,
     csv_list,
+    existing_folder,
+    models_folder,
+    note,
+    out_option,
+    output_folder,
     reports_data_errors,
+    setting_origin,
 )
 from stagetrack.config import REAL_SEEDS, SYNTHETIC_SEEDS
+from stagetrack.errors import DataError
 
 SchedulerOption = Annotated[
     Optional[str],
     typer.Option("--scheduler", help="score on the Dask scheduler at ADDRESS (e.g. tcp://host:8786)", show_default="local processes"),
 ]
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks in the layout of the paper's tables.")
+HarDataOption = Annotated[
+    Optional[Path],
+    typer.Option(
+        "--data", help="dataset folder with recognizer outputs (IKEA ASM, HA4M or a parent of both); required here "
+        "or as data: in --config", callback=existing_folder, show_default="none",
+    ),
+]
 
 
 def _bench(kind: str, config_file: Optional[Path], **options) -> Path:
@@ -40,17 +54,22 @@ def _bench(kind: str, config_file: Optional[Path], **options) -> Path:
 
     started = RunStart.now()
     config = load_config(config_file, kind=kind, **options)
-    if config.data is None:
-        console.print(
+    if kind == "har" and config.data is None:
+        raise DataError("bench har needs --data DIR (or data: in --config), a dataset folder with recognizer outputs")
+    origin = setting_origin(options, config_file)
+    output_folder(config.out, origin("--out", "out"))
+    models_folder(config, origin)
+    if config.data is None and kind == "noise":
+        note(
             f"[bold]Synthetic trials[/bold] ({config.synthetic_trials} per task, drawn from profiles calibrated on "
-            "the real data): a demo, not a result. Give --data DIR for the real datasets.", highlight=False,
+            "the real data): a demo, not a result. Give --data DIR for the real datasets."
         )
     result = run_benchmark(config)
     with Progress(console) as progress:
         folder = write_run(result, config, command_line(), started, progress)
-    for note in result.notes:
-        console.print(f"  {note}", highlight=False)
-    console.print(f"[green]wrote[/green] {folder}", highlight=False)
+    for line in result.notes:
+        note(f"  {line}", markup=False)
+    note(f"[green]wrote[/green] {escape(str(folder))}")
     print((folder / "table.md").read_text())
     return folder
 
@@ -70,7 +89,7 @@ def bench_noise(
         Optional[int],
         typer.Option("--seeds", help="noise seeds per level", show_default=f"{REAL_SEEDS}; {SYNTHETIC_SEEDS} on synthetic trials"),
     ] = None,
-    out: OutOption = None,
+    out: out_option("runs/noise; runs/synthetic-noise without --data") = None,
     config: ConfigOption = None,
     models: ModelsOption = None,
     jobs: JobsOption = None,
@@ -87,7 +106,7 @@ def bench_noise(
 @bench_app.command("har")
 @reports_data_errors
 def bench_har(
-    data: DataOption = None,
+    data: HarDataOption = None,
     predictions: Annotated[
         Optional[str],
         typer.Option(
@@ -110,7 +129,7 @@ def bench_har(
     split_seeds: SplitSeedsOption = None,
     methods: MethodsOption = None,
     tasks: TasksOption = None,
-    out: OutOption = None,
+    out: out_option("runs/har-<predictions>") = None,
     config: ConfigOption = None,
     models: ModelsOption = None,
     jobs: JobsOption = None,
@@ -142,12 +161,11 @@ def reproduce(
     common = dict(data=data, split_seeds=split_seeds, methods=csv_list(methods), n_jobs=jobs, models_dir=models)
     _bench("noise", config, out=out / ("noise" if data is not None else "synthetic-noise"), **common)
     if data is None:
-        console.print(
+        note(
             "HAR benchmark: not run, synthetic trials have no recognizer outputs; "
-            "`stagetrack reproduce --data DIR` runs it on IKEA ASM with DIR/ikea_asm/predictions/stgcn.json.",
-            highlight=False,
+            "`stagetrack reproduce --data DIR` runs it on IKEA ASM with DIR/ikea_asm/predictions/stgcn.json."
         )
     elif "stgcn" in open_data(data).recognizer_names():
         _bench("har", config, out=out / "har-stgcn", predictions="stgcn", **common)
     else:
-        console.print(f"HAR benchmark: not run, {data} holds no stgcn outputs (predictions/stgcn.json).", highlight=False)
+        note(f"HAR benchmark: not run, {data} holds no stgcn outputs (predictions/stgcn.json).")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import os
 import re
 import shlex
 import sys
@@ -47,15 +48,10 @@ def split_kind(value: Optional[str]) -> Optional[str]:
     return value
 
 
-RequiredDataOption = Annotated[
-    Path, typer.Option("--data", help="dataset folder (IKEA ASM, HA4M or a parent of both)", callback=existing_folder)
-]
+DATA_HELP = "dataset folder (IKEA ASM, HA4M or a parent of both)"
+RequiredDataOption = Annotated[Path, typer.Option("--data", help=DATA_HELP, callback=existing_folder)]
 DataOption = Annotated[
-    Optional[Path],
-    typer.Option(
-        "--data", help="dataset folder (IKEA ASM, HA4M or a parent of both)", callback=existing_folder,
-        show_default=config_default("data"),
-    ),
+    Optional[Path], typer.Option("--data", help=DATA_HELP, callback=existing_folder, show_default=config_default("data"))
 ]
 SplitOption = Annotated[
     Optional[str],
@@ -73,10 +69,6 @@ MethodsOption = Annotated[
     typer.Option("--methods", help=f"comma-separated, of {', '.join(TRACKERS)}", show_default="all installed"),
 ]
 TasksOption = Annotated[Optional[str], typer.Option("--tasks", help="comma-separated task names", show_default="all")]
-OutOption = Annotated[
-    Optional[Path],
-    typer.Option("--out", help="run folder to write", show_default="runs/noise, runs/har-<recognizer>; runs/synthetic-noise"),
-]
 ConfigOption = Annotated[
     Optional[Path], typer.Option("--config", help="YAML file of benchmark options (the command line wins)", show_default="none")
 ]
@@ -91,6 +83,11 @@ JobsOption = Annotated[
     Optional[int],
     typer.Option("--jobs", help="parallel worker processes (≥ 1)", show_default=f"all cores ({default_jobs()} here)"),
 ]
+
+
+def out_option(default: str) -> Any:
+    """The ``--out`` option of a benchmark command, whose default folder ``default`` describes."""
+    return Annotated[Optional[Path], typer.Option("--out", help="run folder to write", show_default=default)]
 
 
 class OneLineErrors(TyperGroup):
@@ -120,6 +117,56 @@ def _one_line(error: UsageError) -> str:
 def _fail(message: str) -> None:
     console.print(Text.assemble(("error:", "bold red"), " ", message), highlight=False, soft_wrap=True)
     raise typer.Exit(2)
+
+
+def note(text: str, markup: bool = True) -> None:
+    """Print a line for the user on stderr, unbroken, so that a command or path in it can be copied whole.
+
+    ``markup=False`` for text made of names and paths, whose brackets (``hsmm[lag_s=1]``) are not styles.
+    """
+    console.print(text, highlight=False, soft_wrap=True, markup=markup)
+
+
+def output_folder(path: Path, flag: str) -> Path:
+    """Create ``path`` (and its parents) to write into before any work starts; a DataError naming ``flag`` if it cannot be."""
+    blocker = next((p for p in (path, *path.parents) if p.exists() and not p.is_dir()), None)
+    if blocker == path:
+        raise DataError(f"{flag}: {path} is a file; expected a folder")
+    if blocker is not None:
+        raise DataError(f"{flag}: cannot create folder {path}: {blocker} is a file")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise DataError(f"{flag}: cannot create folder {path}: {error.strerror}") from None
+    if not os.access(path, os.W_OK):
+        raise DataError(f"{flag}: folder {path} is not writable")
+    return path
+
+
+def output_file(path: Path, flag: str) -> Path:
+    """``path``, a file to write, once its folder exists (created if need be); a DataError naming ``flag`` if it cannot be."""
+    if path.is_dir():
+        raise DataError(f"{flag}: {path} is a folder; expected a file name")
+    output_folder(path.parent, flag)
+    return path
+
+
+def models_folder(config: BenchConfig, origin: Callable[[str, str], str]) -> None:
+    """Create the run's models folder before its work, if a network may be saved there; ``origin`` names the setting."""
+    from stagetrack.experiments import trains_network
+    from stagetrack.trackers import tracker_class
+
+    if config.models_dir is not None and any(trains_network(tracker_class(m)) for m in config.methods):
+        output_folder(config.models_dir, origin("--models", "models_dir"))
+
+
+def setting_origin(options: dict[str, Any], config_file: Optional[Path]) -> Callable[[str, str], str]:
+    """Where a setting came from, for an error: ``origin("--out", "out")`` is the flag, or the configuration file's field."""
+
+    def origin(flag: str, field: str) -> str:
+        return flag if options.get(field) is not None or config_file is None else f"{config_file}: {field}"
+
+    return origin
 
 
 def reports_data_errors(command: Callable) -> Callable:

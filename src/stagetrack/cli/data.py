@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from stagetrack.cli.common import RequiredDataOption, console, reports_data_errors
+from stagetrack.cli.common import RequiredDataOption, console, output_file, reports_data_errors
 
 data_app = typer.Typer(no_args_is_help=True, help="Look at a dataset folder.")
 tasks_app = typer.Typer(no_args_is_help=True, help="Built-in and user-defined tasks.")
@@ -37,6 +37,8 @@ def data_calibrate(
     from stagetrack.datasets.synthetic import calibrate
     from stagetrack.splits import trials_by_task
 
+    if out is not None:
+        output_file(out, "--out")
     groups = trials_by_task(load_dataset(data))
     profiles = {name: calibrate(ts[0].task, ts).model_dump() for name, ts in groups.items()}
     text = json.dumps(profiles, indent=2) + "\n"
@@ -59,10 +61,12 @@ def tasks_list() -> None:
 @tasks_app.command("show")
 @reports_data_errors
 def tasks_show(task: Annotated[str, typer.Argument(help="built-in name or a .yaml/.json task file")]) -> None:
-    """Validate and print a task: its actions and steps."""
+    """Validate and print a task: its actions (index, class id, name) and steps."""
     from stagetrack.task import load_task
 
     loaded = load_task(task)
     print(f"{loaded.name} ({loaded.title or loaded.dataset}), {loaded.fps:g} fps")
+    for index, (class_id, name) in enumerate(loaded.actions.items()):
+        print(f"  action {index} (class {class_id}): {name}")
     for step in range(loaded.n_steps):
         print(f"  step {loaded.step_name(step)}")

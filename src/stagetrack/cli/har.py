@@ -12,20 +12,32 @@ from typing import Annotated, Any, Optional
 
 import typer
 
-from stagetrack.cli.common import SplitOption, TasksOption, command_line, console, csv_list, reports_data_errors
+from stagetrack.cli.common import (
+    SplitOption,
+    TasksOption,
+    command_line,
+    console,
+    csv_list,
+    output_folder,
+    reports_data_errors,
+)
 
 har_app = typer.Typer(no_args_is_help=True, help="The ST-GCN recognizer: skeletons to per-frame action probabilities.")
 
 DataDirOption = Annotated[Path, typer.Option("--data", help="dataset folder")]
 LayoutOption = Annotated[str, typer.Option("--layout", help="skeleton layout (see `stagetrack har layouts`)")]
 ParamOption = Annotated[
-    Optional[list[str]], typer.Option("--param", help="recognizer parameter NAME=VALUE, repeatable (see `har params`)")
+    Optional[list[str]],
+    typer.Option("--param", help="recognizer parameter NAME=VALUE, repeatable (see `har params`)", show_default="none"),
 ]
-ParamsFileOption = Annotated[Optional[Path], typer.Option("--params", help="YAML file of recognizer parameters")]
+ParamsFileOption = Annotated[
+    Optional[Path], typer.Option("--params", help="YAML file of recognizer parameters", show_default="none")
+]
 PoseRootOption = Annotated[
-    Optional[Path], typer.Option("--pose-root", help="folder below which OpenPose files lie (default: the IKEA ASM folder)")
+    Optional[Path],
+    typer.Option("--pose-root", help="folder below which OpenPose files lie", show_default="the IKEA ASM folder"),
 ]
-QuietOption = Annotated[bool, typer.Option("--quiet", help="no progress output")]
+QuietOption = Annotated[bool, typer.Option("--quiet", help="no progress output", show_default="off")]
 
 
 @har_app.command("layouts")
@@ -68,13 +80,14 @@ def har_train(
 ) -> None:
     """Train on a split's training trials, stop early on its validation trials; save checkpoint + JSON sidecar.
 
-    A split without validation trials (HA4M's bundles) lends ``--validation-share`` of its
+    A split without validation trials (HA4M's bundles) lends `--validation-share` of its
     training trials, drawn with the split seed.
     """
     from stagetrack.recognition.crossval import load_or_fit
     from stagetrack.recognition.recognizer import SkeletonRecognizer
     from stagetrack.splits import split_tasks
 
+    output_folder(out, "--out")
     folder, trials, classes = _open(data, layout, tasks)
     splits = split_tasks(trials, split, seed)
     train = [t for s in splits.values() for t in s.train]
@@ -104,16 +117,19 @@ def har_predict(
     model: Annotated[Path, typer.Option("--model", help="a recognizer checkpoint (.pt) from `har train`")],
     data: DataDirOption,
     tasks: TasksOption = None,
-    trials: Annotated[Optional[str], typer.Option("--trials", help="comma-separated trial names; default: all")] = None,
+    trials: Annotated[Optional[str], typer.Option("--trials", help="comma-separated trial names", show_default="all")] = None,
     pose_root: PoseRootOption = None,
     out: Annotated[Path, typer.Option("--out", help="folder to write <name>.probs.npz and <name>.json")] = Path("predictions"),
-    name: Annotated[Optional[str], typer.Option("--name", help="recognizer name (default: stgcn-<layout>, the checkpoint's layout)")] = None,
+    name: Annotated[
+        Optional[str], typer.Option("--name", help="recognizer name", show_default="stgcn-<layout>, the checkpoint's layout")
+    ] = None,
 ) -> None:
-    """Per-frame class probabilities of every trial, as ``<name>.probs.npz`` and the top-1 results ``<name>.json``."""
+    """Per-frame class probabilities of every trial, as `<name>.probs.npz` and the top-1 results `<name>.json`."""
     from stagetrack.datasets.recognizers import write_outputs
     from stagetrack.errors import DataError
     from stagetrack.recognition.recognizer import SkeletonRecognizer
 
+    output_folder(out, "--out")
     recognizer = SkeletonRecognizer.load(model)
     folder, found, classes = _open(data, recognizer.layout, tasks)
     wanted = csv_list(trials)
@@ -150,6 +166,7 @@ def har_crossval(
     from stagetrack.recognition.crossval import leave_one_trial_out
     from stagetrack.run_folder import write_measurements
 
+    output_folder(out, "--out")
     folder, trials, classes = _open(data, layout, tasks)
     skeletons = _read_skeletons(folder, trials, layout, pose_root)
     settings = _recognizer_params(layout, param, params)

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
+import math
+import re
 import signal
 import socket
 import threading
@@ -12,20 +15,71 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from pydantic import BaseModel
 
 from stagetrack.cli.common import console, csv_list, reports_data_errors
+from stagetrack.live.config import ServeConfig, TrackerSpec, ZenohSettings
+from stagetrack.live.replay import DEFAULT_RECOGNIZER, SYNTHETIC_NOISE
+from stagetrack.live.schema import STATION_PATTERN, state_key, station_of
 
-ConnectOption = Annotated[Optional[str], typer.Option("--connect", help="comma-separated Zenoh endpoints of peers or a router, e.g. tcp/127.0.0.1:7447")]
-ListenOption = Annotated[Optional[str], typer.Option("--listen", help="comma-separated Zenoh endpoints to listen on")]
-ModeOption = Annotated[Optional[str], typer.Option("--mode", help="Zenoh mode: peer (default, brokerless), client or router")]
-ScoutingOption = Annotated[Optional[bool], typer.Option("--scouting/--no-scouting", help="multicast scouting for peers (default on)")]
-MethodOption = Annotated[Optional[str], typer.Option("--method", help="tracker method (default baseline-prob)")]
-TaskOption = Annotated[Optional[str], typer.Option("--task", help="built-in task or task file (default: the fitted file's)")]
-FittedOption = Annotated[Optional[Path], typer.Option("--fitted", help="fitted step durations (JSON, e.g. a run folder's fitted/*.json)")]
-ModelOption = Annotated[Optional[Path], typer.Option("--model", help="saved tracker, e.g. a network's .pt")]
-TrainDataOption = Annotated[Optional[Path], typer.Option("--train-data", help="data folder to fit the tracker on at start-up")]
-DashboardOption = Annotated[Optional[str], typer.Option("--dashboard", help="serve the web dashboard at HOST:PORT, e.g. 127.0.0.1:8000")]
-VerboseOption = Annotated[bool, typer.Option("--verbose", "-v", help="log every start-up step")]
+
+def _default(model: type[BaseModel], field: str) -> str:
+    """How the default of a live configuration field reads in ``--help``."""
+    return str(model.model_fields[field].default)
+
+
+def _flag_default(model: type[BaseModel], field: str, flag: str) -> str:
+    """The ``--flag/--no-flag`` that a boolean configuration field defaults to, as bench's ``--top1``."""
+    return f"--{flag}" if model.model_fields[field].default else f"--no-{flag}"
+
+
+#: What a station name is (:data:`~stagetrack.live.schema.STATION_PATTERN`), for error messages.
+STATION_RULE = "a letter, then letters, digits or underscores"
+
+
+def station_name(value: Optional[str]) -> Optional[str]:
+    """Typer callback: the value, if it is a station name (None passes)."""
+    if value is not None and not re.fullmatch(STATION_PATTERN, value):
+        raise typer.BadParameter(f"must be a station name: {STATION_RULE} (got {value!r})")
+    return value
+
+
+def station_names(value: Optional[str]) -> Optional[str]:
+    """Typer callback: the value, if each of its comma-separated items is a station name (None passes)."""
+    bad = [name for name in csv_list(value) or () if not re.fullmatch(STATION_PATTERN, name)]
+    if bad:
+        raise typer.BadParameter(f"not station names ({STATION_RULE}): {', '.join(map(repr, bad))}")
+    return value
+
+
+def non_negative(value: Optional[float]) -> Optional[float]:
+    """Typer callback: the value, if it is a finite number ≥ 0 (None passes)."""
+    if value is not None and not (math.isfinite(value) and value >= 0):
+        raise typer.BadParameter(f"must be a finite number ≥ 0 (got {value:g})")
+    return value
+
+
+ConnectOption = Annotated[Optional[str], typer.Option(
+    "--connect", help="comma-separated Zenoh endpoints of peers or a router, e.g. tcp/127.0.0.1:7447",
+    show_default="none: peers found by scouting")]
+ListenOption = Annotated[Optional[str], typer.Option(
+    "--listen", help="comma-separated Zenoh endpoints to listen on", show_default="Zenoh's")]
+ModeOption = Annotated[Optional[str], typer.Option(
+    "--mode", help="Zenoh mode: peer (brokerless), client or router", show_default=_default(ZenohSettings, "mode"))]
+ScoutingOption = Annotated[Optional[bool], typer.Option(
+    "--scouting/--no-scouting", help="multicast scouting for peers", show_default=_flag_default(ZenohSettings, "scouting", "scouting"))]
+MethodOption = Annotated[Optional[str], typer.Option(
+    "--method", help="tracker method", show_default=_default(TrackerSpec, "method"))]
+TaskOption = Annotated[Optional[str], typer.Option(
+    "--task", help="built-in task or task file", show_default="the fitted file's")]
+FittedOption = Annotated[Optional[Path], typer.Option(
+    "--fitted", help="fitted step durations (JSON, e.g. a run folder's fitted/*.json)", show_default="none")]
+ModelOption = Annotated[Optional[Path], typer.Option("--model", help="saved tracker, e.g. a network's .pt", show_default="none")]
+TrainDataOption = Annotated[Optional[Path], typer.Option(
+    "--train-data", help="data folder to fit the tracker on at start-up", show_default="none")]
+DashboardOption = Annotated[Optional[str], typer.Option(
+    "--dashboard", help="serve the web dashboard at HOST:PORT, e.g. 127.0.0.1:8000", show_default="no dashboard")]
+VerboseOption = Annotated[bool, typer.Option("--verbose", "-v", help="log every start-up step", show_default="off")]
 
 
 def _zenoh(connect: Optional[str], listen: Optional[str], mode: Optional[str], scouting: Optional[bool]) -> dict:
@@ -42,25 +96,33 @@ def _logging(verbose: bool) -> None:
 
 @reports_data_errors
 def serve(
-    config: Annotated[Optional[Path], typer.Option("--config", help="YAML file of service options and stations")] = None,
-    stations: Annotated[Optional[str], typer.Option("--stations", help="comma-separated station names")] = None,
+    config: Annotated[Optional[Path], typer.Option("--config", help="YAML file of service options and stations", show_default="none")] = None,
+    stations: Annotated[Optional[str], typer.Option("--stations", help="comma-separated station names", show_default="the config file's")] = None,
     method: MethodOption = None,
     task: TaskOption = None,
     fitted: FittedOption = None,
     model: ModelOption = None,
     train_data: TrainDataOption = None,
-    select: Annotated[Optional[str], typer.Option("--select", help="serve only stations matching this key expression chunk, e.g. 'line_a$*'")] = None,
-    publish: Annotated[Optional[str], typer.Option("--publish", help="'change' (default): on a change of step; 'frame': after every frame")] = None,
-    rate: Annotated[Optional[float], typer.Option("--rate", help="publish every station's state at this rate too (Hz, default 2)")] = None,
-    stale_after: Annotated[Optional[float], typer.Option("--stale-after", help="seconds of silence before a station is stale (default 2)")] = None,
-    state_dir: Annotated[Optional[Path], typer.Option("--state-dir", help="folder of per-station snapshots: resume from them")] = None,
+    select: Annotated[Optional[str], typer.Option(
+        "--select", help="serve only stations matching this key expression chunk, e.g. 'line_a$*'", show_default="all stations")] = None,
+    publish: Annotated[Optional[str], typer.Option(
+        "--publish", help="'change': on a change of step; 'frame': after every frame", show_default=_default(ServeConfig, "publish"))] = None,
+    rate: Annotated[Optional[float], typer.Option(
+        "--rate", help="publish every station's state at this rate too (Hz)", show_default=_default(ServeConfig, "rate_hz"))] = None,
+    stale_after: Annotated[Optional[float], typer.Option(
+        "--stale-after", help="seconds of silence before a station is stale", show_default=_default(ServeConfig, "stale_after_s"))] = None,
+    state_dir: Annotated[Optional[Path], typer.Option(
+        "--state-dir", help="folder of per-station snapshots: resume from them", show_default="no snapshots")] = None,
     dashboard: DashboardOption = None,
-    ros: Annotated[Optional[bool], typer.Option("--ros/--no-ros", help="also publish /<station>/assembly_state on ROS 2")] = None,
+    ros: Annotated[Optional[bool], typer.Option(
+        "--ros/--no-ros", help="also publish /<station>/assembly_state on ROS 2", show_default=_flag_default(ServeConfig, "ros", "ros"))] = None,
     connect: ConnectOption = None,
     listen: ListenOption = None,
     mode: ModeOption = None,
     scouting: ScoutingOption = None,
-    duration: Annotated[Optional[float], typer.Option("--duration", help="stop by itself after this many seconds")] = None,
+    duration: Annotated[Optional[float], typer.Option(
+        "--duration", help="stop by itself after this many seconds", show_default="until Ctrl-C or SIGTERM",
+        callback=non_negative)] = None,
     verbose: VerboseOption = False,
 ) -> None:
     """Track the stations' assembly steps live: observations in over Zenoh, states out (stop with Ctrl-C)."""
@@ -81,7 +143,8 @@ def serve(
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
     with service:
-        console.print(f"serving {len(service.stations)} stations as {service.service_id}"
+        n = len(service.stations)
+        console.print(f"serving {n} {_plural('station', n)} as {service.service_id}"
                       + (f"; dashboard http://{settings.dashboard}/" if settings.dashboard else ""), highlight=False)
         wait_for_stop(stop, duration)
     console.print(f"stopped: {json.dumps(service.stats()['counts'])}", highlight=False)
@@ -105,21 +168,28 @@ def wait_for_stop(stop: threading.Event, duration: float | None = None) -> None:
 
 @reports_data_errors
 def replay(
-    station: Annotated[str, typer.Option("--station", help="station to publish to")] = "station_1",
-    data: Annotated[Optional[Path], typer.Option("--data", help="data folder of the real trial")] = None,
-    trial: Annotated[Optional[str], typer.Option("--trial", help="real trial name, e.g. Lack_TV_Bench/0007_oak_floor_01_01_2019_08_14_17_17")] = None,
-    predictions: Annotated[Optional[str], typer.Option("--predictions", help="recognizer whose outputs to replay (default stgcn)")] = None,
-    soft: Annotated[bool, typer.Option("--soft/--top1", help="replay probability vectors instead of top-1")] = False,
-    noise: Annotated[Optional[float], typer.Option("--noise", help="simulated input at this noise level instead of a recognizer's")] = None,
-    synthetic: Annotated[Optional[str], typer.Option("--synthetic", help="replay a synthetic trial of this built-in task")] = None,
+    station: Annotated[str, typer.Option("--station", help="station to publish to", callback=station_name)] = "station_1",
+    data: Annotated[Optional[Path], typer.Option("--data", help="data folder of the real trial", show_default="none")] = None,
+    trial: Annotated[Optional[str], typer.Option(
+        "--trial", help="real trial name, e.g. Lack_TV_Bench/0007_oak_floor_01_01_2019_08_14_17_17", show_default="none")] = None,
+    predictions: Annotated[Optional[str], typer.Option(
+        "--predictions", help="recognizer whose outputs to replay", show_default=DEFAULT_RECOGNIZER)] = None,
+    soft: Annotated[bool, typer.Option("--soft/--top1", help="replay probability vectors instead of top-1", show_default="--top1")] = False,
+    noise: Annotated[Optional[float], typer.Option(
+        "--noise", help="simulated input at this noise level instead of a recognizer's",
+        show_default=f"none; {SYNTHETIC_NOISE:g} with --synthetic")] = None,
+    synthetic: Annotated[Optional[str], typer.Option(
+        "--synthetic", help="replay a synthetic trial of this built-in task", show_default="none")] = None,
     seed: Annotated[int, typer.Option("--seed", help="seed of the synthetic trial")] = 0,
-    speed: Annotated[float, typer.Option("--speed", help="× real time; 0: as fast as possible")] = 1.0,
-    with_service: Annotated[bool, typer.Option("--serve", help="also run the service in this process (the whole loop in one command)")] = False,
+    speed: Annotated[float, typer.Option("--speed", help="× real time; 0: as fast as possible", callback=non_negative)] = 1.0,
+    with_service: Annotated[bool, typer.Option(
+        "--serve", help="also run the service in this process (the whole loop in one command)", show_default="off")] = False,
     method: MethodOption = None,
     fitted: FittedOption = None,
     model: ModelOption = None,
     dashboard: DashboardOption = None,
-    linger: Annotated[float, typer.Option("--linger", help="with --serve: seconds to keep serving after the replay")] = 0.0,
+    linger: Annotated[float, typer.Option(
+        "--linger", help="with --serve: seconds to keep serving after the replay", callback=non_negative)] = 0.0,
     connect: ConnectOption = None,
     listen: ListenOption = None,
     mode: ModeOption = None,
@@ -129,45 +199,52 @@ def replay(
     """Play a recorded trial (a real IKEA ASM video's recognizer output, or a synthetic trial) into the service."""
     import zenoh
 
-    from stagetrack.live.config import ZenohSettings
     from stagetrack.live.replay import recorded_trial, replay as play, synthetic_recording
 
     _logging(verbose)
     if synthetic is not None:
-        recording = synthetic_recording(synthetic, seed, 0.1 if noise is None else noise)
+        recording = synthetic_recording(synthetic, seed, SYNTHETIC_NOISE if noise is None else noise)
     elif data is not None and trial is not None:
         recording = recorded_trial(data, trial, predictions, soft, noise)
     else:
         raise typer.BadParameter("give --data and --trial (a real trial) or --synthetic TASK")
     network = _zenoh(connect, listen, mode, scouting)
-    service = None
-    if with_service:
-        endpoint = f"tcp/127.0.0.1:{free_port()}"
-        service = _demo_service(station, recording, data, method, fitted, model, dashboard, endpoint).start()
-        network = {"connect": [endpoint], "scouting": False, "mode": "peer"}
-        if dashboard:
-            console.print(f"dashboard: http://{dashboard}/", highlight=False)
-    settings = ZenohSettings.model_validate({k: v for k, v in network.items() if v is not None})
-    console.print(f"replaying {recording.trial.name} ({recording.source}, {len(recording.observations)} frames "
-                  f"at {recording.trial.fps:g} fps × {speed:g}) to station {station}", highlight=False)
-    with zenoh.open(settings.zenoh_config()) as session:
-        subscriber = session.declare_subscriber(f"stagetrack/{station}/state", _print_state)
-        sent = play(session, station, recording, speed)
-        time.sleep(max(linger, 0.5) if service else 0.5)
-        subscriber.undeclare()
-    if service is not None:
-        service.stop()
+    with contextlib.ExitStack() as stack:
+        if with_service:
+            endpoint = f"tcp/127.0.0.1:{free_port()}"
+            # Entered as a context: a failure or Ctrl-C later on still stops it, or its Zenoh session keeps the process alive.
+            stack.enter_context(_demo_service(station, recording, data, method, fitted, model, dashboard, endpoint))
+            network = {"connect": [endpoint], "scouting": False, "mode": "peer"}
+            if dashboard:
+                console.print(f"dashboard: http://{dashboard}/", highlight=False)
+        settings = ZenohSettings.model_validate({k: v for k, v in network.items() if v is not None})
+        console.print(f"replaying {recording.trial.name} ({recording.source}, {len(recording.observations)} frames "
+                      f"{_pace(recording.trial.fps, speed)}) to station {station}", highlight=False)
+        with zenoh.open(settings.zenoh_config()) as session:
+            subscriber = session.declare_subscriber(state_key(station), _print_state)
+            sent = play(session, station, recording, speed)
+            time.sleep(max(linger, 0.5) if with_service else 0.5)
+            subscriber.undeclare()
     console.print(f"sent {sent} frames", highlight=False)
+
+
+def _pace(fps: float, speed: float) -> str:
+    """How fast the frames go out, for the replay's first line."""
+    return "as fast as possible" if speed == 0 else f"at {fps:g} fps × {speed:g}"
+
+
+def _plural(noun: str, n: int) -> str:
+    """The noun for ``n`` of it: station, stations."""
+    return noun if n == 1 else f"{noun}s"
 
 
 def _demo_service(station, recording, data, method, fitted, model, dashboard, endpoint):
     """A service for the one station of a replay, with a tracker that never saw the replayed trial."""
-    from stagetrack.live.config import ServeConfig
     from stagetrack.live.service import Service
 
-    tracker = _tracker(method or "baseline-prob", recording.trial.task.name, fitted, model, None)
+    tracker = _tracker(method or _default(TrackerSpec, "method"), recording.builtin_task, fitted, model, None)
     trackers = None
-    if fitted is None and model is None and recording.trial.name.startswith("synthetic/"):
+    if fitted is None and model is None and recording.synthetic:
         trackers = {station: _synthetic_fit(tracker["method"], recording)}
     elif fitted is None:
         tracker |= {"train_data": data, "exclude": [recording.trial.name]}
@@ -186,9 +263,8 @@ def _synthetic_fit(method: str, recording):
     from stagetrack.durations import fit_durations
     from stagetrack.live.loading import fitted_tracker
 
-    task = recording.trial.task
-    train = synthetic_trials(builtin_profiles()[task.name], 20, seed=1_000)
-    return fitted_tracker(method, fit_durations(task, train), train)
+    train = synthetic_trials(builtin_profiles()[recording.builtin_task], 20, seed=1_000)
+    return fitted_tracker(method, fit_durations(recording.trial.task, train), train)
 
 
 def _print_state(sample) -> None:
@@ -203,23 +279,24 @@ def _print_state(sample) -> None:
 
 @reports_data_errors
 def state(
-    stations: Annotated[Optional[str], typer.Argument(help="comma-separated stations (default: every served station)")] = None,
-    stats: Annotated[bool, typer.Option("--stats", help="print every service's counters instead")] = False,
-    timeout: Annotated[float, typer.Option("--timeout", help="seconds to wait for answers")] = 2.0,
+    stations: Annotated[Optional[str], typer.Argument(
+        help="comma-separated stations", show_default="every served station", callback=station_names)] = None,
+    stats: Annotated[bool, typer.Option("--stats", help="print every service's counters instead", show_default="off")] = False,
+    timeout: Annotated[float, typer.Option("--timeout", help="seconds to wait for answers", callback=non_negative)] = 2.0,
     connect: ConnectOption = None,
     mode: ModeOption = None,
     scouting: ScoutingOption = None,
 ) -> None:
-    """Ask the services for the current state of stations (one JSON line each)."""
+    """Ask the services for the current state of stations (one JSON line each); exit status 1 if one did not answer."""
     import zenoh
 
-    from stagetrack.live.config import ZenohSettings
-    from stagetrack.live.schema import parse_state, state_key
+    from stagetrack.live.schema import parse_state
+    from stagetrack.live.service import stats_key
 
     network = {k: v for k, v in _zenoh(connect, None, mode, scouting).items() if v is not None}
-    keys = [state_key(s) for s in csv_list(stations)] if stations else [state_key("*")]
-    if stats:
-        keys = ["stagetrack/@stats/*"]
+    wanted = None if stats else csv_list(stations) or None
+    keys = [stats_key("*")] if stats else [state_key(s) for s in wanted or ["*"]]
+    answered = set()
     with zenoh.open(ZenohSettings.model_validate(network).zenoh_config()) as session:
         time.sleep(0.3)  # let the peers discover each other
         for key in keys:
@@ -227,6 +304,19 @@ def state(
                 if reply.ok is not None:
                     payload = reply.ok.payload.to_bytes()
                     print(payload.decode() if stats else parse_state(payload, key).model_dump_json())
+                    answered.add(station_of(str(reply.ok.key_expr)))
+    silent = _silent(wanted, answered)
+    if silent:
+        console.print(f"no answer within {timeout:g} s from {silent}", highlight=False, markup=False, soft_wrap=True)
+        raise typer.Exit(1)
+
+
+def _silent(wanted: Optional[list[str]], answered: set[str]) -> str:
+    """Who did not answer a query: the stations asked for by name, or (none named) any service at all."""
+    if wanted is None:
+        return "" if answered else "any service (is one running, and reachable with --connect?)"
+    missing = [name for name in dict.fromkeys(wanted) if name not in answered]
+    return f"{_plural('station', len(missing))} {', '.join(missing)}" if missing else ""
 
 
 def free_port() -> int:

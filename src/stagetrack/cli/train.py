@@ -16,7 +16,10 @@ from stagetrack.cli.common import (
     TasksOption,
     console,
     csv_list,
+    models_folder,
+    note,
     reports_data_errors,
+    setting_origin,
 )
 
 
@@ -50,13 +53,13 @@ def train(
     from stagetrack.progress import Progress
     from stagetrack.splits import split_tasks
 
-    settings = load_config(
-        config, data=data, split=split, methods=[method], tasks=csv_list(tasks), models_dir=models, n_jobs=jobs
-    )
+    options = dict(data=data, split=split, methods=[method], tasks=csv_list(tasks), models_dir=models, n_jobs=jobs)
+    settings = load_config(config, **options)
+    models_folder(settings, setting_origin(options, config))
     trials, source = load_trials(settings)
     notes: list[str] = []
     with Progress(console) as progress:
         fit_trackers(settings, {seed: split_tasks(trials, settings.split, seed)}, progress=progress, notes=notes)
-    for note in notes:
-        console.print(f"  {note}", highlight=False)
-    console.print(f"{method} fitted on {source} (split {settings.split}, seed {seed})", highlight=False)
+    for line in notes:
+        note(f"  {line}", markup=False)
+    note(f"{method} fitted on {source} (split {settings.split}, seed {seed})", markup=False)

@@ -6,11 +6,17 @@ a station may override any field of the tracker::
     zenoh: {mode: peer, listen: ["tcp/127.0.0.1:7447"]}
     rate_hz: 2
     state_dir: runs/live/state
-    tracker: {method: baseline-prob, fitted: runs/real/noise/fitted/lack_side_table__split0.json}
+    tracker: {method: baseline-prob, fitted: runs/real/hsmm-timing/fitted/lack_tv_bench__split0.json}
     stations:
       - name: cell_1
       - name: cell_2
-        tracker: {method: hmm, task: lack_tv_bench, train_data: ../shared/data}
+        tracker: {method: hmm, task: lack_side_table, train_data: ../shared/data}
+
+A station that names a task other than the default tracker's (its ``task``, else its fitted
+file's) inherits neither ``fitted`` nor ``model`` from it, since both belong to the default's task:
+above, cell_2 is fitted at start-up on its own task's trials. (The fitted files are those of
+``stagetrack bench noise --data ../shared/data --split-seeds 3 --methods
+baseline,baseline-prob,hmm,hmm-viterbi,hsmm --out runs/real/hsmm-timing``.)
 """
 
 from __future__ import annotations
@@ -22,9 +28,14 @@ from typing import Any, Literal, Optional
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from stagetrack.config import read_options
+from stagetrack.datasets.synthetic import SYNTHETIC_PREFIX
+from stagetrack.durations import FittedTask
 from stagetrack.errors import DataError
 from stagetrack.live.schema import STATION_PATTERN
-from stagetrack.task import describe_validation_error
+from stagetrack.task import describe_validation_error, load_task
+
+#: The tracker fields that belong to one task: a station of another task does not inherit them.
+TASK_FIELDS = ("fitted", "model")
 
 
 class TrackerSpec(BaseModel):
@@ -132,11 +143,49 @@ class ServeConfig(BaseModel):
         return self
 
     def tracker_spec(self, station: StationConfig) -> TrackerSpec:
-        """The tracker of ``station``: the default tracker with the station's fields replaced."""
+        """The tracker of ``station``: the default tracker with the station's fields replaced.
+
+        The default's :data:`TASK_FIELDS` are left out for a station that names another task.
+        """
+        default, note = self.tracker or {}, ""
         try:
-            return TrackerSpec.model_validate((self.tracker or {}) | station.tracker)
+            theirs = _other_task(station.tracker.get("task"), default)
+            if theirs is not None:
+                default = {k: v for k, v in default.items() if k not in TASK_FIELDS}
+                note = f" (the default tracker's {' and '.join(TASK_FIELDS)} are of task {theirs!r}: not inherited)"
+            return TrackerSpec.model_validate(default | station.tracker)
         except ValidationError as error:
-            raise DataError(f"station {station.name}: invalid tracker: {describe_validation_error(error)}") from error
+            raise DataError(f"station {station.name}: invalid tracker: {describe_validation_error(error)}{note}") from error
+        except DataError as error:
+            raise DataError(f"station {station.name}: {error}") from error
+
+
+def _other_task(task: Any, default: dict[str, Any]) -> Optional[str]:
+    """The task of the default's task fields, if ``task`` (a station's own; None: not given) is another; else None."""
+    # Not a string: TrackerSpec reports the field as it would without a default.
+    if not isinstance(task, str) or all(default.get(field) is None for field in TASK_FIELDS):
+        return None
+    theirs = _task_of(default)
+    return None if theirs is None or same_task(load_task(task).name, theirs) else theirs
+
+
+def _task_of(tracker: dict[str, Any]) -> Optional[str]:
+    """The name of a tracker's task: its ``task``, else its fitted file's (None: neither given)."""
+    if tracker.get("task") is not None:
+        return load_task(str(tracker["task"])).name
+    if tracker.get("fitted") is not None:
+        return FittedTask.load(str(tracker["fitted"])).task.name
+    return None
+
+
+def same_task(name: str, fitted_name: str) -> bool:
+    """True when durations fitted for task ``fitted_name`` serve task ``name``.
+
+    A synthetic task is the built-in task renamed (``synthetic_<task>``), with the same actions and
+    steps: durations fitted on either serve both, so that a replayed synthetic trial can be tracked
+    with a real run's fitted file and the other way round.
+    """
+    return name.removeprefix(SYNTHETIC_PREFIX) == fitted_name.removeprefix(SYNTHETIC_PREFIX)
 
 
 def load_serve_config(path: Optional[Path], **overrides: Any) -> ServeConfig:

@@ -16,7 +16,7 @@ from collections.abc import Iterable, Sequence
 from stagetrack.datasets import open_data
 from stagetrack.durations import FittedTask, fit_durations
 from stagetrack.errors import DataError
-from stagetrack.live.config import TrackerSpec
+from stagetrack.live.config import TrackerSpec, same_task
 from stagetrack.task import load_task
 from stagetrack.trackers import Tracker, tracker_class
 from stagetrack.trial import Trial
@@ -88,7 +88,7 @@ def _training_trials(spec: TrackerSpec) -> list[Trial]:
 def _fitted_task(spec: TrackerSpec, trials: Iterable[Trial]) -> FittedTask:
     if spec.fitted is not None:
         fitted = FittedTask.load(spec.fitted)
-        if spec.task is not None and load_task(spec.task).name != fitted.task.name:
+        if spec.task is not None and not same_task(load_task(spec.task).name, fitted.task.name):
             raise DataError(f"{spec.fitted}: fitted for task {fitted.task.name!r}, but the station's task is {spec.task!r}")
         return fitted
     task = load_task(spec.task)

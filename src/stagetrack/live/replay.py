@@ -9,6 +9,7 @@ vectors over the task's actions.
 
 from __future__ import annotations
 
+import difflib
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -17,11 +18,16 @@ from pathlib import Path
 import numpy as np
 
 from stagetrack.datasets import open_data
-from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
+from stagetrack.datasets.synthetic import SYNTHETIC_PREFIX, builtin_profiles, synthetic_trials
 from stagetrack.errors import DataError
 from stagetrack.live.schema import ObsMessage, obs_key
 from stagetrack.observations import SimulatedNoise
 from stagetrack.trial import Trial
+
+#: The released recognizer whose outputs a real trial replays by default.
+DEFAULT_RECOGNIZER = "stgcn"
+#: The noise of a synthetic trial's simulated input by default.
+SYNTHETIC_NOISE = 0.1
 
 
 @dataclass(frozen=True)
@@ -31,6 +37,16 @@ class Recording:
     trial: Trial
     observations: np.ndarray
     source: str
+
+    @property
+    def synthetic(self) -> bool:
+        """True for a synthetic trial, whose task is a built-in task renamed ``synthetic_<task>``."""
+        return self.trial.task.name.startswith(SYNTHETIC_PREFIX)
+
+    @property
+    def builtin_task(self) -> str:
+        """The name of the built-in task the trial is of (a synthetic trial's without its prefix)."""
+        return self.trial.task.name.removeprefix(SYNTHETIC_PREFIX)
 
     def messages(self) -> Iterator[ObsMessage]:
         """One message per frame, its timestamp left at 0 (set on sending)."""
@@ -47,15 +63,17 @@ def recorded_trial(data: Path, trial_name: str, predictions: str | None, soft: b
     folder = open_data(data)
     trials = {t.name: t for t in folder.trials()}
     if trial_name not in trials:
-        raise DataError(f"{data}: no trial {trial_name!r}; e.g. {', '.join(sorted(trials)[:3])}")
+        # The closest names first: a typo in a long IKEA ASM name, or a folder of the right furniture.
+        similar = difflib.get_close_matches(trial_name, trials, n=3, cutoff=0.0)
+        raise DataError(f"{data}: no trial {trial_name!r}; the closest: {', '.join(similar)}")
     trial = trials[trial_name]
     if noise is not None:
         return Recording(trial, SimulatedNoise(noise).observations(trial), f"simulated input, noise {noise}")
-    outputs = folder.recognizer(predictions or "stgcn", [trial], soft)
+    outputs = folder.recognizer(predictions or DEFAULT_RECOGNIZER, [trial], soft)
     return Recording(trial, outputs.observations(trial), f"recognizer {outputs.label}")
 
 
-def synthetic_recording(task: str, seed: int = 0, noise: float = 0.1) -> Recording:
+def synthetic_recording(task: str, seed: int = 0, noise: float = SYNTHETIC_NOISE) -> Recording:
     """A synthetic trial of a built-in task (labelled ``synthetic/...``) with simulated input at ``noise``."""
     profiles = builtin_profiles()
     if task not in profiles:

@@ -246,8 +246,16 @@ class Service:
                     stale = station.check_stale(self.config.stale_after_s)
                     self._send(stale or station.publish("rate"))
                 if stale is not None:
-                    log.warning("station %s is stale: no observation for %.1f s", station.name, self.config.stale_after_s)
+                    self._log_stale(station)
             self._write_snapshots(only_dirty=True)
+
+    def _log_stale(self, station: Station) -> None:
+        # A station that never had input is waiting for its recognizer, which is no news at start-up.
+        # Its state says stale all the same: a robot must not take "no input yet" for "live".
+        if station.waiting():
+            log.info("station %s: no observation yet after %.1f s", station.name, self.config.stale_after_s)
+        else:
+            log.warning("station %s is stale: no observation for %.1f s", station.name, self.config.stale_after_s)
 
     # -- snapshots and checks ----------------------------------------------------------------------
 

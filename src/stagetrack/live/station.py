@@ -184,6 +184,11 @@ class Station:
         with self.lock:
             return self._state("query")
 
+    def waiting(self) -> bool:
+        """True while the station has had no input at all: not yet a message, nor a frame resumed from a snapshot."""
+        with self.lock:
+            return self.counts["received"] == 0 and self.frame is None
+
     def check_stale(self, after_s: float) -> StateMessage | None:
         """Mark the station stale when it has been silent for ``after_s`` seconds; the message to publish then."""
         with self.lock:

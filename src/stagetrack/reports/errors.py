@@ -1,8 +1,8 @@
-"""Where a tracker still errs: per task and condition, its weakest steps and its commonest confusions.
+"""Where a tracker still errs: per task and condition, its weakest steps and its largest confusions.
 
 Read off the confusion matrices pooled over a run's test trials (``errors.md`` for ``hsmm``): the
 per-step F1, the share of frames the tracker is behind or ahead of the true step, and the
-(true step -> reported step) cells that hold the most frames.
+(true step -> reported step) cells that hold the largest share of their true step's frames.
 """
 
 from __future__ import annotations
@@ -18,12 +18,12 @@ from stagetrack.task import Task
 def error_table(
     confusions: Mapping[tuple[str, str, str], np.ndarray], tasks: Mapping[str, Task], method: str, n_shown: int = 3
 ) -> str | None:
-    """Markdown: per task and condition of ``method``, its weakest steps and commonest confusions; None if absent."""
+    """Markdown: per task and condition of ``method``, its weakest steps and largest confusions; None if absent."""
     keys = [key for key in confusions if key[2] == method]
     if not keys:
         return None
     header = ["Task", "Condition", "Behind / ahead (% of frames)", "Weakest steps (F1)",
-              "Commonest confusions (true → reported: share of the true step's frames)"]
+              "Largest confusions (true → reported: share of the true step's frames)"]
     lines = [header, ["---", "---", "---:", "---", "---"]]
     for task_name, condition, _ in sorted(keys, key=lambda k: (k[0], _condition_order(k[1]))):
         matrix, task = np.asarray(confusions[(task_name, condition, method)], dtype=float), tasks[task_name]
@@ -46,11 +46,12 @@ def _weakest_steps(matrix: np.ndarray, n: int) -> list[tuple[int, float]]:
 
 
 def _confusions(matrix: np.ndarray, n: int) -> list[tuple[int, int, float]]:
-    off = matrix.copy()
-    np.fill_diagonal(off, 0)
-    cells = np.argsort(off, axis=None)[::-1][:n]
-    rows = matrix.sum(axis=1)
-    return [(int(t), int(p), 100 * off[t, p] / rows[t]) for t, p in zip(*np.unravel_index(cells, off.shape)) if off[t, p] > 0]
+    """The ``n`` off-diagonal cells with the largest share of their true step's frames, at least 0.5 %."""
+    rows = matrix.sum(axis=1, keepdims=True)
+    shares = 100 * np.divide(matrix, rows, out=np.zeros_like(matrix), where=rows > 0)
+    np.fill_diagonal(shares, 0)
+    cells = np.argsort(shares, axis=None, kind="stable")[::-1][:n]
+    return [(int(t), int(p), shares[t, p]) for t, p in zip(*np.unravel_index(cells, shares.shape)) if shares[t, p] >= 0.5]
 
 
 def _condition_order(condition: str) -> tuple[int, float | str]:

@@ -199,5 +199,6 @@ def write_forecast_sections(
     files = {"Time left and calibration": "forecasts.md", "hsmm ablations (F1)": "ablations.md",
              "Where hsmm still errs": "errors.md"}
     for title, text in sections.items():
-        (out / files[title]).write_text(text + "\n")
+        # Each file opens with its title: read on its own, errors.md would not say which tracker it is about.
+        (out / files[title]).write_text(f"# {title}\n\n{text}\n")
     return sections

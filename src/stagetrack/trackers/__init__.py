@@ -7,6 +7,7 @@ tracker run side by side in one benchmark under their own names.
 
 from __future__ import annotations
 
+import inspect
 import re
 from importlib import import_module
 from typing import Any
@@ -34,6 +35,8 @@ _VARIANT = re.compile(r"^([a-z0-9-]+)(?:\[(.*)\])?$")
 def parse_method(method: str) -> tuple[str, dict[str, Any]]:
     """A method name and the parameters of its variant: ``"hsmm[lag_s=1]"`` -> ``("hsmm", {"lag_s": 1})``."""
     match = _VARIANT.match(method.strip())
+    if not match and method.strip().partition("[")[0] in TRACKERS and method.count("[") > method.count("]"):
+        raise DataError(f"method {method!r}: its bracket is not closed; expected name[param=value,...]")
     if not match or match.group(1) not in TRACKERS:
         name = match.group(1) if match else method
         raise DataError(f"unknown method {name!r}: expected one of {', '.join(TRACKERS)}, optionally as name[param=value,...]")
@@ -52,9 +55,27 @@ def tracker_class(name: str) -> type[Tracker]:
     return getattr(import_module(module), attribute)
 
 
+def tracker_params(name: str) -> list[str] | None:
+    """The parameters a method's tracker takes (besides its fitted task); None if it takes any (``**kwargs``)."""
+    parameters = list(inspect.signature(tracker_class(name).__init__).parameters.values())[2:]
+    if any(p.kind is p.VAR_KEYWORD for p in parameters):
+        return None
+    return [p.name for p in parameters if p.kind is not p.VAR_POSITIONAL]
+
+
+def check_params(name: str, params: dict[str, Any]) -> None:
+    """A DataError naming the parameters of method ``name`` if ``params`` holds one it does not take."""
+    accepted = tracker_params(name) if params else []
+    unknown = [key for key in params if accepted is not None and key not in accepted]
+    if unknown:
+        takes = f"{parse_method(name)[0]} takes {', '.join(accepted) if accepted else 'none'}"
+        raise DataError(f"method {name!r}: unexpected keyword argument {', '.join(map(repr, unknown))}; {takes}")
+
+
 def make_tracker(name: str, fitted: FittedTask, **params) -> Tracker:
     """A new tracker of method ``name`` for a fitted task; a variant's parameters come first, ``params`` win."""
     method, variant = parse_method(name)
+    check_params(name, variant | params)
     try:
         return tracker_class(method)(fitted, **(variant | params))
     except TypeError as error:
@@ -62,5 +83,6 @@ def make_tracker(name: str, fitted: FittedTask, **params) -> Tracker:
 
 
 __all__ = [
-    "TRACKERS", "Estimate", "Estimates", "Observation", "Tracker", "make_tracker", "parse_method", "tracker_class",
+    "TRACKERS", "Estimate", "Estimates", "Observation", "Tracker", "check_params", "make_tracker", "parse_method",
+    "tracker_class", "tracker_params",
 ]
