@@ -39,6 +39,8 @@ def test_unknown_or_absent_task(shared_data):
         load_dataset(shared_data, tasks=["kallax"])
     with pytest.raises(DataError, match=r"ikea_asm: no trials of task\(s\) ha4m_gear_train"):
         load_dataset(shared_data / "ikea_asm", tasks=["ha4m_gear_train"])
+    with pytest.raises(DataError, match=r"expected a list of task names, e.g. \['lack_side_table'\]"):
+        open_data(shared_data).trials("lack_side_table")
 
 
 @pytest.mark.realdata

@@ -168,3 +168,19 @@ def test_soft_input_is_divided_by_the_recognizers_class_prior_measured_on_traini
     assert not np.allclose(unfitted.posterior_, tracker.posterior_)
     # Null at 0.5 is less than the recognizer's usual 0.8: evidence against the null steps.
     assert weights.argmax() != 0
+
+
+def test_viterbi_decodes_an_empty_trial_and_names_predict_for_estimates():
+    viterbi = HMMViterbi(FITTED)
+    assert viterbi.predict(np.zeros(0, np.int64)).shape == (0,)
+    with pytest.raises(TypeError, match=r"call predict\(observations\)"):
+        viterbi.predict_estimates(np.zeros(5, np.int64))
+
+
+def test_a_negative_soft_observation_is_named_as_such():
+    tracker = HMMFilter(FITTED)
+    tracker.reset()
+    vector = np.zeros(TASK.n_actions)
+    vector[:2] = [-1.0, 2.0]
+    with pytest.raises(DataError, match="negative"):
+        tracker.update(vector)

@@ -467,3 +467,17 @@ def test_clean_input_from_two_training_trials_keeps_its_evidence():
     emission = tracker.evidence_.emission
     assert (emission[np.arange(task.n_steps), task.step_actions] > 0.9).all()
     assert (tracker.predict(trials[2].actions) == trials[2].steps).mean() > 0.95
+
+
+def test_a_stream_bank_needs_an_hsmm_and_a_whole_number_of_streams():
+    with pytest.raises(DataError, match="needs a fitted hsmm tracker, got Baseline"):
+        StreamBank(make_tracker("baseline", FITTED), 3)
+    for n_streams in (2.5, "3", True):
+        with pytest.raises(DataError, match="n_streams must be an int"):
+            StreamBank(fitted_hsmm(), n_streams)
+
+
+def test_make_tracker_names_what_it_expected_for_a_task_or_a_path():
+    for wrong in (TINY, "fitted.json"):
+        with pytest.raises(DataError, match="expected a FittedTask"):
+            make_tracker("hsmm", wrong)

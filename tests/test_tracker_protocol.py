@@ -120,6 +120,20 @@ def test_set_state_names_missing_fields(tracker):
         tracker.set_state({})
 
 
+def test_a_state_that_does_not_fit_is_refused_and_changes_nothing(tracker):
+    run(tracker, OBSERVATIONS[:30])
+    snapshot = json.loads(json.dumps(tracker.get_state()))
+    wrong = [None, snapshot | {"bogus": 1}, snapshot | {"step_": "x"}]
+    wrong += [snapshot | {field: "x"} for field in tracker.state_fields]
+    # A 1-D array one longer than the task's: the state of another task.
+    wrong += [snapshot | {field: value + [0.0]} for field, value in snapshot.items()
+              if isinstance(value, list) and value and all(isinstance(v, (int, float)) for v in value)]
+    for state in wrong:
+        with pytest.raises(DataError):
+            tracker.set_state(state)
+        assert tracker.get_state() == snapshot, f"a refused state changed the tracker: {state}"
+
+
 def test_one_hot_soft_input_equals_hard_input(tracker):
     one_hot = np.eye(TASK.n_actions)[OBSERVATIONS]
     np.testing.assert_array_equal(run(tracker, one_hot), run(tracker, OBSERVATIONS))

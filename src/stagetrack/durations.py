@@ -63,6 +63,10 @@ def fit_durations(task: Task, trials: Sequence[Trial]) -> FittedTask:
     """
     if not trials:
         raise DataError(f"task {task.name!r}: no training trials to fit step durations on")
+    # By steps, not by name: a synthetic copy of a task (synthetic_<task>) has the same steps.
+    others = sorted({t.task.name for t in trials if list(t.task.steps) != list(task.steps)})
+    if others:
+        raise DataError(f"task {task.name!r}: trials of task(s) {', '.join(others)} given, whose steps differ")
     durations = np.stack([step_durations(t) for t in trials])
     seen = durations > 0
     mean = np.array([durations[seen[:, s], s].mean() if seen[:, s].any() else np.nan for s in range(task.n_steps)])

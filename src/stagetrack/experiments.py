@@ -249,17 +249,17 @@ def networks_note(trained: int, loaded_from: Sequence[Path | None], models_dir: 
     ``loaded_from`` holds the folder of every network loaded; it begins "networks: N trained, M loaded",
     which ``benchmarks/readme_tables.py`` reads.
     """
-    counts = Counter(_shown_path(folder) for folder in loaded_from if folder is not None)
+    counts = Counter(shown_path(folder) for folder in loaded_from if folder is not None)
     sources = ", ".join(f"{n} from {folder}" for folder, n in counts.items())
     where = f" from {next(iter(counts))}" if len(counts) == 1 else f" ({sources})" if counts else ""
     saved = f"; saved in {models_dir}" if trained and models_dir is not None else ""
     return f"networks: {trained} trained, {len(loaded_from)} loaded{where}{saved}"
 
 
-def _shown_path(folder: Path) -> str:
-    """A folder as the user would type it: relative to the working folder when inside it."""
-    relative = os.path.relpath(folder)
-    return folder.as_posix() if relative.startswith("..") else Path(relative).as_posix()
+def shown_path(path: Path) -> str:
+    """A path as the user would type it: relative to the working folder when inside it."""
+    relative = os.path.relpath(path)
+    return Path(path).as_posix() if relative.startswith("..") else Path(relative).as_posix()
 
 
 def _fit_groups(config: BenchConfig, splits: SplitsBySeed, conditions: Sequence[InputSource]) -> Iterator[_FitGroup]:

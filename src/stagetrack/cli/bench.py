@@ -24,6 +24,7 @@ from stagetrack.cli.common import (
     existing_folder,
     models_folder,
     note,
+    synthetic_note,
     out_option,
     output_folder,
     reports_data_errors,
@@ -60,10 +61,7 @@ def _bench(kind: str, config_file: Optional[Path], **options) -> Path:
     output_folder(config.out, origin("--out", "out"))
     models_folder(config, origin)
     if config.data is None and kind == "noise":
-        note(
-            f"[bold]Synthetic trials[/bold] ({config.synthetic_trials} per task, drawn from profiles calibrated on "
-            "the real data): a demo, not a result. Give --data DIR for the real datasets."
-        )
+        synthetic_note(config.synthetic_trials)
     result = run_benchmark(config)
     with Progress(console) as progress:
         folder = write_run(result, config, command_line(), started, progress)

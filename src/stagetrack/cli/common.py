@@ -127,6 +127,14 @@ def note(text: str, markup: bool = True) -> None:
     console.print(text, highlight=False, soft_wrap=True, markup=markup)
 
 
+def synthetic_note(trials_per_task: int, what: str = "a demo, not a result") -> None:
+    """Say, before the work starts, that a command without ``--data`` runs on synthetic trials."""
+    note(
+        f"[bold]Synthetic trials[/bold] ({trials_per_task} per task, drawn from profiles calibrated on "
+        f"the real data): {what}. Give --data DIR for the real datasets."
+    )
+
+
 def output_folder(path: Path, flag: str) -> Path:
     """Create ``path`` (and its parents) to write into before any work starts; a DataError naming ``flag`` if it cannot be."""
     blocker = next((p for p in (path, *path.parents) if p.exists() and not p.is_dir()), None)

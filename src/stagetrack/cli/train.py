@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from pathlib import Path
+from typing import Annotated, Any, Optional
 
 import typer
 from typer._click.exceptions import BadParameter
@@ -18,9 +19,11 @@ from stagetrack.cli.common import (
     csv_list,
     models_folder,
     note,
+    synthetic_note,
     reports_data_errors,
     setting_origin,
 )
+from stagetrack.errors import DataError
 
 
 def network_method(method: str) -> str:
@@ -55,11 +58,89 @@ def train(
 
     options = dict(data=data, split=split, methods=[method], tasks=csv_list(tasks), models_dir=models, n_jobs=jobs)
     settings = load_config(config, **options)
-    models_folder(settings, setting_origin(options, config))
+    origin = setting_origin(options, config)
+    _check_tasks(settings.tasks, settings.data is None, origin("--tasks", "tasks"))
+    models_folder(settings, origin)
+    if settings.data is None:
+        synthetic_note(settings.synthetic_trials, "the networks are for the synthetic tasks (synthetic_<task>), a demo")
     trials, source = load_trials(settings)
+    splits = {seed: split_tasks(trials, settings.split, seed)}
+    saved_before = _saved_files(settings.models_dir)
     notes: list[str] = []
     with Progress(console) as progress:
-        fit_trackers(settings, {seed: split_tasks(trials, settings.split, seed)}, progress=progress, notes=notes)
+        trackers = fit_trackers(settings, splits, progress=progress, notes=notes)
     for line in notes:
         note(f"  {line}", markup=False)
+    train_trials = [t for s in splits[seed].values() for t in s.train]
+    for by_method in trackers[seed].values():
+        for tracker in by_method[method].values():
+            for line in _network_lines(tracker, train_trials, settings.models_dir, saved_before, settings.data, seed, config):
+                note(f"  {line}", markup=False)
     note(f"{method} fitted on {source} (split {settings.split}, seed {seed})", markup=False)
+
+
+def _check_tasks(names: Optional[list[str]], synthetic: bool, flag: str) -> None:
+    """A DataError naming ``flag`` for a task name the trials cannot be of (built-in tasks; synthetic: their profiles)."""
+    if not names:
+        return
+    from stagetrack.datasets.synthetic import SYNTHETIC_PREFIX, builtin_profiles
+    from stagetrack.task import builtin_task_names
+
+    known = list(builtin_profiles()) if synthetic else builtin_task_names()
+    # The synthetic trials of a task are also asked for by their own name (synthetic_<task>).
+    unknown = [n for n in names if (n.removeprefix(SYNTHETIC_PREFIX) if synthetic else n) not in known]
+    if unknown:
+        what = "task" if len(unknown) == 1 else "tasks"
+        raise DataError(f"{flag}: unknown {what} {', '.join(map(repr, unknown))}; expected one of {', '.join(known)}")
+
+
+def _saved_files(models_dir: Optional[Path]) -> set[Path]:
+    """The checkpoints in the models folder before the training."""
+    return set(models_dir.glob("*.pt")) if models_dir is not None and models_dir.is_dir() else set()
+
+
+def _network_lines(
+    tracker: Any, train_trials: list, models_dir: Optional[Path], saved_before: set[Path], data: Optional[Path],
+    seed: int, config: Optional[Path],
+) -> list[str]:
+    """Where a network was trained to or loaded from (checkpoint and sidecar), and how ``stagetrack serve`` runs it."""
+    from stagetrack.experiments import shown_path
+    from stagetrack.nn.store import SHIPPED_MODELS, model_file, sidecar_path
+
+    task = tracker.task.name
+    if models_dir is None:
+        return [f"{tracker.name} · {task}: trained, not saved (no models folder)"]
+    path, _ = model_file(tracker, train_trials, models_dir)
+    # The order in which nn.store.load_or_fit looks a network up.
+    if path in saved_before:
+        done = "loaded from"
+    elif path.exists():
+        done = "trained and saved in"
+    else:
+        done, path = "loaded from", SHIPPED_MODELS / path.name
+    checkpoint = shown_path(path)
+    lines = [f"{tracker.name} · {task}: {done} {checkpoint} (description: {shown_path(sidecar_path(path))})"]
+    serve = f"stagetrack serve --stations cell_1 --method {tracker.name} --model {checkpoint}"
+    if data is None:
+        # A bench run on the same synthetic trials and split writes the durations fitted on the same training trials.
+        bench = f"stagetrack bench noise --tasks {_real_name(task)} --methods baseline --noise 0"
+        bench += f" --split-seeds {seed + 1}" if seed else ""
+        bench += f" --config {shown_path(config)}" if config is not None else ""
+        lines.append(
+            f"serve it: `{serve} --fitted runs/synthetic-noise/fitted/{task}__split{seed}.json` (durations of the "
+            f"synthetic task, written by `{bench}`; train writes none). "
+            f"Trained on synthetic trials, it serves only {task} (e.g. `stagetrack replay --synthetic {_real_name(task)}`), "
+            f"not the real {_real_name(task)}: train with --data DIR for that."
+        )
+    else:
+        lines.append(
+            f"serve it: `{serve} --task {task} --train-data {shown_path(Path(data))}` (durations fitted at start-up "
+            f"on the folder's {task} trials; train writes none; or --fitted from a bench run's fitted/ folder)"
+        )
+    return lines
+
+
+def _real_name(task: str) -> str:
+    from stagetrack.datasets.synthetic import SYNTHETIC_PREFIX
+
+    return task.removeprefix(SYNTHETIC_PREFIX)

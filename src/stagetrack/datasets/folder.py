@@ -158,6 +158,8 @@ def _select_tasks(names: Sequence[str] | None) -> list[Task]:
     tasks = builtin_tasks()
     if names is None:
         return tasks
+    if isinstance(names, str):
+        raise DataError(f"tasks: expected a list of task names, e.g. [{names!r}], got the string {names!r}")
     known = {task.name: task for task in tasks}
     unknown = [name for name in names if name not in known]
     if unknown:

@@ -75,6 +75,9 @@ def check_params(name: str, params: dict[str, Any]) -> None:
 def make_tracker(name: str, fitted: FittedTask, **params) -> Tracker:
     """A new tracker of method ``name`` for a fitted task; a variant's parameters come first, ``params`` win."""
     method, variant = parse_method(name)
+    if not isinstance(fitted, FittedTask):
+        raise DataError(f"{method}: expected a FittedTask (fit_durations(task, trials) or FittedTask.load(path)), "
+                        f"got {type(fitted).__name__}")
     check_params(name, variant | params)
     try:
         return tracker_class(method)(fitted, **(variant | params))

@@ -149,19 +149,58 @@ class Tracker(ABC):
         return {f: _to_plain(getattr(self, f)) for f in ("step_", *self.state_fields)}
 
     def set_state(self, state: dict[str, Any]) -> None:
-        """Restore a state returned by :meth:`get_state`."""
+        """Restore a state returned by :meth:`get_state`; a DataError, and the state left as it was, if it does not fit.
+
+        Every field is checked against the tracker's own before any is set: the same fields (a
+        state of another tracker has others), arrays of the task's sizes (a state of another task
+        has others), scalars of the same kind.
+        """
         fields = ("step_", *self.state_fields)
-        missing = set(fields) - set(state)
-        if missing:
-            raise DataError(f"{self.name}: state lacks {sorted(missing)}")
+        if not isinstance(state, dict):
+            raise DataError(f"{self.name}: state is {type(state).__name__}, expected a dict from get_state()")
+        missing, extra = set(fields) - set(state), set(state) - set(fields)
+        if missing or extra:
+            problem = f"lacks {sorted(missing)}" if missing else f"holds fields {sorted(extra)} this tracker does not have"
+            raise DataError(f"{self.name}: state {problem} (expected {list(fields)}: a state of another tracker?)")
         step = state["step_"]
         if not isinstance(step, (int, np.integer)) or isinstance(step, bool) or not 0 <= step < self.task.n_steps:
             raise DataError(f"{self.name}: state's step_ is {step!r}, expected an int 0..{self.task.n_steps - 1}")
-        for f in fields:
-            current = getattr(self, f, None)
-            value = state[f]
-            # Copies, so that the tracker never shares mutable state with the caller's snapshot.
-            setattr(self, f, np.array(value, dtype=current.dtype) if isinstance(current, np.ndarray) else deepcopy(value))
+        values = {f: self._restored(f, getattr(self, f, None), state[f]) for f in fields}
+        previous = {f: getattr(self, f, None) for f in fields}
+        try:
+            for f, value in values.items():
+                setattr(self, f, value)
+        except (TypeError, ValueError, RuntimeError) as error:
+            for f, value in previous.items():
+                setattr(self, f, value)
+            raise DataError(f"{self.name}: state does not fit this tracker: {error}") from None
+
+    def _restored(self, field: str, current: Any, value: Any) -> Any:
+        """``value`` as the tracker holds ``field`` (a copy: never shared with the caller); a DataError if it cannot be."""
+        if isinstance(current, np.ndarray):
+            try:
+                array = np.array(value, dtype=current.dtype)
+            except (TypeError, ValueError):
+                raise DataError(f"{self.name}: state's {field} is not an array of {current.dtype}") from None
+            # Fixed sizes come from the task; a first axis that grows (a window of frames) may differ.
+            fits = array.shape == current.shape if current.ndim == 1 else array.size == 0 or array.shape[1:] == current.shape[1:]
+            if not fits:
+                raise DataError(f"{self.name}: state's {field} has shape {array.shape}, expected {current.shape} "
+                                f"(a state of another task?)")
+            return array
+        if isinstance(current, (list, tuple)) and not isinstance(value, (list, tuple)):
+            raise DataError(f"{self.name}: state's {field} is {type(value).__name__}, expected a list")
+        if isinstance(current, (bool, np.bool_)):
+            kind, accepted = bool, (bool, np.bool_)
+        elif isinstance(current, (int, np.integer)):
+            kind, accepted = int, (int, np.integer)
+        elif isinstance(current, (float, np.floating)):
+            kind, accepted = float, (int, float, np.integer, np.floating)
+        else:
+            return deepcopy(value)
+        if not isinstance(value, accepted) or (kind is not bool and isinstance(value, (bool, np.bool_))):
+            raise DataError(f"{self.name}: state's {field} is {value!r}, expected a {kind.__name__}")
+        return kind(value)
 
     def _observation(self, observation: Observation, nan_check: bool = True) -> int | np.ndarray:
         """The observation as an ``int`` action index or a float vector of the task's size, checked.

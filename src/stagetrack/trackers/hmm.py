@@ -21,7 +21,7 @@ from stagetrack.durations import FittedTask
 from stagetrack.errors import DataError
 from stagetrack.observations import check_observations
 from stagetrack.task import Task
-from stagetrack.trackers.base import Estimate, Observation, Tracker
+from stagetrack.trackers.base import Estimate, Estimates, Observation, Tracker
 from stagetrack.trial import Trial
 
 if TYPE_CHECKING:
@@ -137,7 +137,7 @@ class HMMFilter(_FixedHMM):
         total = joint.sum()
         if not total > 0.0:
             raise DataError(
-                f"{self.name}: soft observation holds NaN values or no probability mass over the task's "
+                f"{self.name}: soft observation holds NaN or negative values, or no probability mass over the task's "
                 f"actions: {np.asarray(observation).tolist()}"
             )
         self.posterior_ = joint / total
@@ -171,9 +171,15 @@ class HMMViterbi(_FixedHMM):
             "call predict(observations) instead of update()"
         )
 
+    def predict_estimates(self, observations: np.ndarray) -> Estimates:
+        """Not available: an offline decoder has no per-frame estimate; :meth:`predict` gives its steps."""
+        raise TypeError(f"{self.name} is an offline reference decoder: call predict(observations) for its steps")
+
     def predict(self, observations: np.ndarray) -> np.ndarray:
         """The Viterbi step path of a whole trial's observations, (T,) actions or (T, n_actions) probabilities."""
         observations = check_observations(self.task, observations)
         actions = observations.argmax(axis=1) if observations.ndim == 2 else observations
+        if len(actions) == 0:
+            return np.zeros(0, np.int64)
         _, steps = self.model_.decode(actions.astype(np.int64).reshape(-1, 1), algorithm="viterbi")
         return steps.astype(np.int64)

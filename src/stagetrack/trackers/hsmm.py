@@ -465,6 +465,10 @@ class StreamBank:
     dtype = np.float32
 
     def __init__(self, tracker: HSMM, n_streams: int) -> None:
+        if not isinstance(tracker, HSMM):
+            raise DataError(f"hsmm stream bank: needs a fitted hsmm tracker, got {type(tracker).__name__}")
+        if not isinstance(n_streams, (int, np.integer)) or isinstance(n_streams, bool):
+            raise DataError(f"hsmm stream bank: n_streams must be an int, got {n_streams!r}")
         if tracker.lag_frames:
             raise DataError("hsmm stream bank: a lagged tracker cannot run in a bank; use lag_s=0")
         if not hasattr(tracker, "chain_"):
