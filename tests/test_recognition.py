@@ -226,6 +226,16 @@ def test_crossval_outputs_feed_bench_har(tmp_path):
     assert set(results["condition"]) == {"stgcn-loto"} and set(results["method"]) == {"baseline", "hmm"}
 
 
+def test_har_params_prints_a_file_that_params_reads(tmp_path):
+    from stagetrack.cli.har import _recognizer_params
+
+    printed = CliRunner().invoke(app, ["har", "params"])
+    assert printed.exit_code == 0 and "# layout: " in printed.output
+    (tmp_path / "p.yaml").write_text(printed.output)
+    defaults = SkeletonRecognizer().get_params()
+    assert _recognizer_params("ha4m-upskel", None, tmp_path / "p.yaml") == defaults | {"lr_steps": tuple(defaults["lr_steps"])}
+
+
 def test_har_commands_report_bad_input_in_one_line(tmp_path):
     data = tmp_path / "ha4m"
     write_ha4m_like_folder(data, n_trials=1)
@@ -235,6 +245,8 @@ def test_har_commands_report_bad_input_in_one_line(tmp_path):
     for pair, expected in (("epochs=abc", "'epochs' must be an integer (got 'abc')"), ("causal=3", "'causal' must be true or false")):
         typed = runner.invoke(app, ["har", "crossval", "--data", str(data), "--param", pair, "--quiet"])
         assert typed.exit_code == 2 and expected in typed.output, typed.output
+    layout = runner.invoke(app, ["har", "crossval", "--data", str(data), "--param", "layout=openpose-coco18", "--quiet"])
+    assert layout.exit_code == 2 and "give the skeleton layout with --layout" in layout.output, layout.output
     split = runner.invoke(app, ["har", "train", "--data", str(data), "--split", "bogus"])
     assert split.exit_code == 2 and "--split must be 'random' or 'file' (got 'bogus')" in split.output
     np.save(data / "Synthetic" / "UpSkel" / "IDU900V001.npy", np.ones((42, 84)))

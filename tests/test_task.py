@@ -69,6 +69,8 @@ def test_one_frames_class_probabilities_give_one_vector_that_a_tracker_takes():
     [
         (np.ones((2, 20)), "drop", r"where: expected \(n_classes,\) or \(frames, n_classes\) probabilities with a column for class id 31"),
         (np.ones((2, 3, 33)), "drop", r"got shape \(2, 3, 33\)"),
+        (np.ones(5), "drop", r"got shape \(5,\)"),
+        ("abc", "drop", r"where: expected an array of probabilities, got str"),
         (np.full((2, 33), np.nan), "drop", r"where: expected finite, non-negative probabilities"),
         (np.ones((2, 33)), "keep", r"where: classes outside the task must be one of drop, null, got 'keep'"),
     ],

@@ -134,14 +134,17 @@ class Task(BaseModel):
         """
         if outside not in OUTSIDE_CLASSES:
             raise DataError(f"{where}: classes outside the task must be one of {', '.join(OUTSIDE_CLASSES)}, got {outside!r}")
-        probs = np.asarray(class_probs, dtype=np.float64)
-        if probs.ndim == 1:
-            return self.action_probabilities(probs[None], outside, where)[0]
-        if probs.ndim != 2 or probs.shape[1] <= max(self.action_ids):
+        try:
+            probs = np.asarray(class_probs, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise DataError(f"{where}: expected an array of probabilities, got {type(class_probs).__name__}") from None
+        if probs.ndim == 0 or probs.ndim > 2 or probs.shape[-1] <= max(self.action_ids):
             raise DataError(
                 f"{where}: expected (n_classes,) or (frames, n_classes) probabilities with a column for class id "
                 f"{max(self.action_ids)} of task {self.name!r}, got shape {probs.shape}"
             )
+        if probs.ndim == 1:
+            return self.action_probabilities(probs[None], outside, where)[0]
         if not np.isfinite(probs).all() or (probs < 0).any() or (probs.sum(axis=1) <= 0).any():
             raise DataError(f"{where}: expected finite, non-negative probabilities with a positive sum in every row")
         # Row c of the merge matrix is the one-hot action index of class c: null classes add up in column 0.

@@ -53,11 +53,12 @@ def har_layouts() -> None:
 
 @har_app.command("params")
 def har_params() -> None:
-    """The recognizer's parameters and their defaults."""
+    """The recognizer's parameters and their defaults, as a YAML file that `--params` reads."""
     from stagetrack.recognition import SkeletonRecognizer
 
     for name, value in SkeletonRecognizer().get_params().items():
-        print(f"{name} = {json.dumps(value)}")
+        # The layout is --layout's: shown, but commented out, so that the output reads back as --params.
+        print(f"# {name}: {json.dumps(value)}  (set with --layout)" if name == "layout" else f"{name}: {json.dumps(value)}")
 
 
 @har_app.command("train")
@@ -236,6 +237,9 @@ def _recognizer_params(layout: str, pairs: Optional[list[str]], path: Optional[P
         if not sep:
             raise DataError(f"--param {pair!r}: expected NAME=VALUE")
         settings[key.strip()] = _check_param(key.strip(), yaml.safe_load(value), known, "--param")
+    if "layout" in settings:
+        # --layout also chooses which skeletons are read: a second spelling of it could only disagree.
+        raise DataError(f"layout: give the skeleton layout with --layout, not as a parameter (got {settings['layout']!r})")
     if "lr_steps" in settings:
         settings["lr_steps"] = tuple(settings["lr_steps"])
     return settings | {"layout": layout}
