@@ -311,7 +311,6 @@ def _fit_group(
     """
     started = time.process_time()
     _one_torch_thread()
-    origin = _saved_network(config, group) if group.trains_network else None
     steps: list[int] = []
     with _reporting_training(group.trains_network, relay, steps):
         fitted = [
@@ -319,19 +318,9 @@ def _fit_group(
                      group.split_seed, fit.source)
             for fit in group.fits
         ]
+    # The group's fits share one training: its first tracker says where a saved network came from.
+    origin = fitted[0].checkpoint_.parent if getattr(fitted[0], "checkpoint_loaded_", False) else None
     return index, fitted, bool(steps), origin, time.process_time() - started
-
-
-def _saved_network(config: BenchConfig, group: _FitGroup) -> Path | None:
-    """The folder that holds the saved network of a group's first fit (the others share its training), or None."""
-    if config.models_dir is None:
-        return None
-    from stagetrack.nn.store import SHIPPED_MODELS, model_file
-
-    fit = group.fits[0]
-    tracker = make_tracker(fit.method, group.durations[fit.task], **config.method_params.get(fit.method, {}))
-    path, _ = model_file(tracker, group.train, config.models_dir, fit.source)
-    return next((folder for folder in (path.parent, SHIPPED_MODELS) if (folder / path.name).exists()), None)
 
 
 @contextmanager

@@ -65,16 +65,14 @@ def train(
         synthetic_note(settings.synthetic_trials, "the networks are for the synthetic tasks (synthetic_<task>), a demo")
     trials, source = load_trials(settings)
     splits = {seed: split_tasks(trials, settings.split, seed)}
-    saved_before = _saved_files(settings.models_dir)
     notes: list[str] = []
     with Progress(console) as progress:
         trackers = fit_trackers(settings, splits, progress=progress, notes=notes)
     for line in notes:
         note(f"  {line}", markup=False)
-    train_trials = [t for s in splits[seed].values() for t in s.train]
     for by_method in trackers[seed].values():
         for tracker in by_method[method].values():
-            for line in _network_lines(tracker, train_trials, settings.models_dir, saved_before, settings.data, seed, config):
+            for line in _network_lines(tracker, settings.data, seed, config):
                 note(f"  {line}", markup=False)
     note(f"{method} fitted on {source} (split {settings.split}, seed {seed})", markup=False)
 
@@ -94,30 +92,15 @@ def _check_tasks(names: Optional[list[str]], synthetic: bool, flag: str) -> None
         raise DataError(f"{flag}: unknown {what} {', '.join(map(repr, unknown))}; expected one of {', '.join(known)}")
 
 
-def _saved_files(models_dir: Optional[Path]) -> set[Path]:
-    """The checkpoints in the models folder before the training."""
-    return set(models_dir.glob("*.pt")) if models_dir is not None and models_dir.is_dir() else set()
-
-
-def _network_lines(
-    tracker: Any, train_trials: list, models_dir: Optional[Path], saved_before: set[Path], data: Optional[Path],
-    seed: int, config: Optional[Path],
-) -> list[str]:
+def _network_lines(tracker: Any, data: Optional[Path], seed: int, config: Optional[Path]) -> list[str]:
     """Where a network was trained to or loaded from (checkpoint and sidecar), and how ``stagetrack serve`` runs it."""
     from stagetrack.experiments import shown_path
-    from stagetrack.nn.store import SHIPPED_MODELS, model_file, sidecar_path
+    from stagetrack.nn.store import sidecar_path
 
     task = tracker.task.name
-    if models_dir is None:
+    if not hasattr(tracker, "checkpoint_"):
         return [f"{tracker.name} · {task}: trained, not saved (no models folder)"]
-    path, _ = model_file(tracker, train_trials, models_dir)
-    # The order in which nn.store.load_or_fit looks a network up.
-    if path in saved_before:
-        done = "loaded from"
-    elif path.exists():
-        done = "trained and saved in"
-    else:
-        done, path = "loaded from", SHIPPED_MODELS / path.name
+    done, path = "loaded from" if tracker.checkpoint_loaded_ else "trained and saved in", tracker.checkpoint_
     checkpoint = shown_path(path)
     lines = [f"{tracker.name} · {task}: {done} {checkpoint} (description: {shown_path(sidecar_path(path))})"]
     serve = f"stagetrack serve --stations cell_1 --method {tracker.name} --model {checkpoint}"

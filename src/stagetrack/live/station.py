@@ -245,8 +245,9 @@ class Station:
         with self.lock:
             try:
                 self.tracker.set_state(fields.tracker_state)
-            except (KeyError, TypeError, ValueError) as error:
-                raise DataError(f"{where}: snapshot cannot be restored ({type(error).__name__}: {error})") from error
+            except DataError as error:
+                # set_state checks the whole state and changes nothing when it refuses it.
+                raise DataError(f"{where}: snapshot tracker_state: {error}") from None
             self.seq, self.trial, self.frame = fields.seq, fields.trial, fields.frame
             self.frames, self.obs_timestamp, self.action = fields.frames, fields.obs_timestamp, fields.action
             self._announce = True

@@ -90,15 +90,23 @@ def load_or_fit(
     keeps its inference settings. ``source`` is the input source the tracker is fitted under
     (:meth:`~stagetrack.trackers.base.Tracker.fit`); its :meth:`input_key`, when not None, is part
     of the model's key. ``data_dir``, ``split_seed`` and ``split`` only go into a newly saved model's
-    description. A model found in :data:`SHIPPED_MODELS` is loaded from there.
+    description. A model found in :data:`SHIPPED_MODELS` is loaded from there. The returned tracker's
+    ``checkpoint_`` is the file it was loaded from or saved to, ``checkpoint_loaded_`` which of the two.
     """
     path, input_key = model_file(tracker, trials, models_dir, source)
-    for saved in (path, SHIPPED_MODELS / path.name):
-        if saved.exists():
-            return type(tracker).load(saved, tracker.fitted, **tracker.inference_settings())
-    tracker.fit(trials, validation=validation, source=source)
-    tracker.save(path, data_dir=data_dir, split_seed=split_seed, split=split, input_key=input_key)
+    saved = saved_model(path)
+    if saved is not None:
+        tracker = type(tracker).load(saved, tracker.fitted, **tracker.inference_settings())
+    else:
+        tracker.fit(trials, validation=validation, source=source)
+        tracker.save(path, data_dir=data_dir, split_seed=split_seed, split=split, input_key=input_key)
+    tracker.checkpoint_, tracker.checkpoint_loaded_ = saved or path, saved is not None
     return tracker
+
+
+def saved_model(path: Path) -> Path | None:
+    """Where the model to be saved as ``path`` is found: there, else among the shipped ones; None if in neither."""
+    return next((saved for saved in (path, SHIPPED_MODELS / path.name) if saved.exists()), None)
 
 
 def model_file(tracker: Any, trials: Sequence[Trial], models_dir: str | Path, source: Any = None) -> tuple[Path, Any]:
