@@ -141,7 +141,8 @@ def test_prob_equals_the_per_frame_cdf_transcription(seed):
     assert outputs[-1] > 0
 
 
-@pytest.mark.parametrize("threshold", [0.0, -0.1, 1.5])
+@pytest.mark.parametrize("threshold", [0.0, -0.1, 1.5, "high", float("nan")])
 def test_prob_rejects_a_threshold_outside_the_unit_interval(threshold):
-    with pytest.raises(DataError, match="threshold"):
+    with pytest.raises(DataError, match=r"baseline-prob: parameter 'threshold' must be a number in \(0, 1\], got "):
         BaselineProb(fitted(), threshold=threshold)
+

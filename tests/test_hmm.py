@@ -103,16 +103,46 @@ def test_reset_restores_the_start_distribution():
     assert tracker.n_frames_ == 0
 
 
+def log_parameters(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    with np.errstate(divide="ignore"):
+        return np.log(model.startprob_), np.log(model.transmat_), np.log(model.emissionprob_)
+
+
+def best_log_probability(model, actions: np.ndarray) -> float:
+    """The largest joint log-probability of any step path with the actions: Viterbi's recursion, written out."""
+    log_start, log_transitions, log_emissions = log_parameters(model)
+    best = log_start + log_emissions[:, actions[0]]
+    for action in actions[1:]:
+        best = (best[:, None] + log_transitions).max(axis=0) + log_emissions[:, action]
+    return best.max()
+
+
+def path_log_probability(model, path: np.ndarray, actions: np.ndarray) -> float:
+    log_start, log_transitions, log_emissions = log_parameters(model)
+    return log_start[path[0]] + log_transitions[path[:-1], path[1:]].sum() + log_emissions[path, actions].sum()
+
+
 @pytest.mark.parametrize("seed", range(3))
-def test_viterbi_equals_hmmlearn_decode(seed):
+def test_viterbi_path_is_a_most_probable_one(seed):
     tracker = HMMViterbi(FITTED)
     observations = noisy_walk(seed)
-    _, expected = tracker.model_.decode(observations.reshape(-1, 1), algorithm="viterbi")
     steps = tracker.predict(observations)
-    np.testing.assert_array_equal(steps, expected)
+    # Equally probable paths may tie, so the path's probability is compared, not the path itself.
+    assert path_log_probability(tracker.model_, steps, observations) == pytest.approx(
+        best_log_probability(tracker.model_, observations), rel=1e-12
+    )
     # The left-to-right chain moves forward by at most two steps a frame.
     assert set(np.diff(steps)) <= {0, 1, 2}
-    np.testing.assert_array_equal(tracker.predict(np.eye(TASK.n_actions)[observations]), steps)
+
+
+def test_viterbi_reduces_a_soft_observation_to_its_most_probable_action():
+    tracker = HMMViterbi(FITTED)
+    observations = noisy_walk(5)
+    favoured = (observations + 1) % TASK.n_actions
+    soft = 0.4 * np.eye(TASK.n_actions)[observations] + 0.6 * np.eye(TASK.n_actions)[favoured]
+    steps = tracker.predict(soft)
+    np.testing.assert_array_equal(steps, tracker.predict(favoured))
+    assert not np.array_equal(steps, tracker.predict(observations))
 
 
 def test_viterbi_is_offline_only():

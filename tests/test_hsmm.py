@@ -171,11 +171,10 @@ def test_remaining_times_have_the_closed_form_answer_of_memoryless_steps():
 def test_time_left_at_a_step_start_is_the_fitted_mean_plus_the_expected_overtime():
     tracker = fitted_hsmm(skips=False, overtime=0.2)
     chain = tracker.chain_
-    mean = np.asarray(tracker.durations_["mean_frames"])
-    # A negative binomial of r phases with exit p has mean r / p; the overtime adds its share.
-    expected = chain.phases / chain.exit + tracker.overtime * OVERTIME_SCALE * mean
+    mean = np.asarray(FITTED.mean_s) * TINY.fps
+    # An overrun, with probability overtime, lasts OVERTIME_SCALE means on average.
+    expected = mean * (1 + tracker.overtime * OVERTIME_SCALE)
     np.testing.assert_allclose(chain.frames_to_step_end[chain.first_state[:-1]], expected[:-1])
-    np.testing.assert_allclose(chain.phases[:-1] / chain.exit[:-1], mean[:-1])
 
 
 def test_estimates_in_the_last_step_and_arrays_agree_with_the_online_estimates():
@@ -417,9 +416,9 @@ def test_skip_rates_are_counted_then_shrunk_towards_zero():
         ("hsmm", {"emissions": "per-trial"}, "'emissions' must be one of 'per-action', 'per-step'"),
         ("hsmm", {"skips": "yes"}, "'skips' must be true or false"),
         ("hsmm", {"lag_s": -1}, "'lag_s' must be a number of seconds >= 0"),
-        ("hsmm", {"temper": 0}, "'temper' must lie in \\(0, 1\\]"),
-        ("hsmm", {"top_weight": 2}, "'top_weight' must lie in \\[0, 1\\], got 2"),
-        ("hsmm", {"overtime": 1.5}, "'overtime' must lie in \\[0, 1\\)"),
+        ("hsmm", {"temper": 0}, "'temper' must be a number in \\(0, 1\\]"),
+        ("hsmm", {"top_weight": 2}, "'top_weight' must be a number in \\[0, 1\\], got 2"),
+        ("hsmm", {"overtime": 1.5}, "'overtime' must be a number in \\[0, 1\\)"),
         ("hsmm", {"skip_shrinkage": -5}, "'skip_shrinkage' must be a number of trials >= 0"),
         ("hsmm", {"short_step_bias": "big"}, "'short_step_bias' must be 'auto' or a number >= 0, got 'big'"),
         ("hsmm", {"short_step_bias": -1}, "'short_step_bias' must be 'auto' or a number >= 0"),

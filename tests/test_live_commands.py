@@ -2,7 +2,6 @@
 
 import re
 import time
-from pathlib import Path
 
 import pytest
 from typer.main import get_command
@@ -18,7 +17,6 @@ from stagetrack.task import load_task
 from stagetrack.trackers import make_tracker
 
 pytestmark = pytest.mark.live
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(*args, env=None):
@@ -71,9 +69,8 @@ def test_a_bad_station_name_is_refused_at_once(serve):
     assert "--station must be a station name" in message and "'bad-name'" in message
 
 
-def test_an_unknown_trial_is_refused_with_the_closest_names():
-    data = ROOT.parent / "shared" / "data"
-    message = one_line_failure("replay", "--data", data, "--trial", "Lack_TV_Bench/0006_oak_table")
+def test_an_unknown_trial_is_refused_with_the_closest_names(shared_data):
+    message = one_line_failure("replay", "--data", shared_data, "--trial", "Lack_TV_Bench/0006_oak_table")
     closest = message.split("the closest: ")[1].split(", ")
     assert len(closest) == 3 and all(name.startswith("Lack_TV_Bench/") for name in closest), message
 

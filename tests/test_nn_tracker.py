@@ -205,3 +205,21 @@ def test_bad_parameters_are_named(method, toy):
         make_tracker(method, toy[0], inference="batch")
     with pytest.raises(DataError, match="'window_state' is 'warm'"):
         make_tracker(method, toy[0], window_state="warm")
+
+
+@pytest.mark.parametrize("method, name, value, expected", [
+    ("task-lstm", "hidden", 0, "an integer >= 1"),
+    ("task-lstm", "layers", 1.5, "an integer >= 1"),
+    ("task-lstm", "batch_size", 0, "an integer >= 1"),
+    ("task-lstm", "lr", -1, "a number > 0"),
+    ("task-lstm", "noise", 1.2, r"a number in \[0, 1\]"),
+    ("action-lstm", "epochs", 0, "an integer >= 1"),
+    ("action-lstm", "wait_s", -1, "a number >= 0"),
+    ("trial-lstm", "lr", "abc", "a number > 0"),
+    ("trial-lstm", "rate_hz", 0, "a number > 0"),
+    ("trial-lstm", "recognizer_share", 2, r"a number in \[0, 1\]"),
+])
+def test_a_parameter_out_of_range_is_one_line_naming_it(method, name, value, expected, toy):
+    # Before the check, torch found these during training, as a traceback.
+    with pytest.raises(DataError, match=f"{method}: parameter '{name}' must be {expected}, got {value!r}"):
+        make_tracker(method, toy[0], **{name: value})

@@ -35,10 +35,10 @@ def test_python_example_runs_from_any_folder_and_maps_class_ids_to_action_indice
     assert not np.array_equal(names["class_ids"], trial.actions)  # the ids are not the indices themselves
 
 
-def test_hsmm_example_runs_from_the_project_root_and_reports_the_time_left(tmp_path, monkeypatch, capsys):
+def test_hsmm_example_runs_from_the_project_root_and_reports_the_time_left(shared_data, tmp_path, monkeypatch, capsys):
     example = re.search(r"```python\n(.*?)```", section("hsmm: duration-aware tracking with the time left"), re.S).group(1)
     # Its data path is relative to the project's root; the model it saves goes to a scratch folder.
-    example = example.replace('"../shared/data', f'"{ROOT.parent / "shared" / "data"}')
+    example = example.replace('"../shared/data', f'"{shared_data}')
     monkeypatch.chdir(tmp_path)
     names: dict = {}
     exec(compile(example, "README.md", "exec"), names)

@@ -89,11 +89,12 @@ def test_one_class_id_maps_to_an_int_that_a_tracker_takes():
     assert [task.action_index(i) for i in (21, np.int64(31), 7, 99)] == [2, 3, 1, 0]
     assert type(task.action_index(np.int64(31))) is int
     ids = np.repeat([0, 21, 31, 21, 31, 21, 31, 21, 31, 7, 0], 30)
-    trial = make_trial(task, "scripted", task.action_index(ids), task.fps)
-    tracker = make_tracker("baseline", fit_durations(task, [trial]))
+    training = make_trial(task, "training", np.repeat(task.step_actions, 20), task.fps)
+    tracker = make_tracker("baseline", fit_durations(task, [training]))
     tracker.reset()
     steps = [tracker.update(task.action_index(class_id)) for class_id in ids]
-    assert steps[-1] == task.n_steps - 1 and np.mean(np.array(steps) == trial.steps) > 0.9
+    # No two neighbouring steps share an action, so each step begins on the third frame of its action.
+    np.testing.assert_array_equal(steps, np.maximum(np.arange(len(ids)) - 2, 0) // 30)
     # Unmapped, the ids are not action indices of the task: the tracker refuses them.
     tracker.reset()
     with pytest.raises(DataError, match="map dataset class ids with Task.action_index"):

@@ -114,8 +114,6 @@ def test_state_survives_json_and_another_tracker(tracker, cut):
 
 
 def test_set_state_names_missing_fields(tracker):
-    if not tracker.state_fields:
-        pytest.skip(f"{tracker.name} keeps no per-trial state")
     with pytest.raises(ValueError, match="state lacks"):
         tracker.set_state({})
 
@@ -129,7 +127,7 @@ def test_a_state_that_does_not_fit_is_refused_and_changes_nothing(tracker):
     wrong += [snapshot | {field: value + [0.0]} for field, value in snapshot.items()
               if isinstance(value, list) and value and all(isinstance(v, (int, float)) for v in value)]
     for state in wrong:
-        with pytest.raises(DataError):
+        with pytest.raises(DataError, match="state"):
             tracker.set_state(state)
         assert tracker.get_state() == snapshot, f"a refused state changed the tracker: {state}"
 
@@ -205,4 +203,33 @@ def test_estimate_reports_the_current_step(tracker):
         if estimate.confidence is not None:
             assert 0.0 <= estimate.confidence <= 1.0
     estimates = tracker.predict_estimates(OBSERVATIONS)
-    np.testing.assert_array_equal(estimates.steps, tracker.predict(OBSERVATIONS))
+    np.testing.assert_array_equal(estimates.steps, run(tracker, OBSERVATIONS))
+
+
+@pytest.mark.parametrize("name", ONLINE)
+def test_a_tracker_used_before_fit_works_or_says_so_in_one_line(name):
+    try:
+        unfitted = make_tracker(name, FITTED, **PARAMS.get(name, {}))
+    except ModuleNotFoundError:
+        pytest.importorskip("torch")
+    calls = {
+        "reset": unfitted.reset,
+        "update": lambda: unfitted.update(1),
+        "estimate": unfitted.estimate,
+        "get_state": unfitted.get_state,
+        "predict": lambda: unfitted.predict(OBSERVATIONS[:5]),
+    }
+    for called, call in calls.items():
+        try:
+            result = call()
+        except DataError as error:
+            assert "\n" not in str(error) and "fit" in str(error), str(error)
+            continue
+        # A tracker that needs no fit works from its constructor on.
+        if called == "update":
+            assert result in range(TASK.n_steps)
+        if called == "get_state":
+            assert result["step_"] in range(TASK.n_steps)
+    # hasattr and getattr with a default still see a missing attribute as missing.
+    assert not hasattr(unfitted, "no_such_attribute_")
+    assert getattr(unfitted, "no_such_attribute_", None) is None

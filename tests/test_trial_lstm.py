@@ -231,5 +231,5 @@ def test_early_confidence_only_changes_how_the_network_is_run(nn_toy, tmp_path):
 @pytest.mark.parametrize("bad", [0.0, 1.5, "None"])
 def test_a_bad_early_confidence_is_one_clear_error(bad, nn_toy):
     task, trials = nn_toy
-    with pytest.raises(DataError, match=r"trial-lstm: parameter 'early_confidence' must lie in \(0, 1\] or be None"):
+    with pytest.raises(DataError, match=r"trial-lstm: parameter 'early_confidence' must be null or a number in \(0, 1\]"):
         TrialLSTM(fit_durations(task, trials[:8]), early_confidence=bad)

@@ -32,7 +32,7 @@ import torch.nn.functional as F
 from sklearn.metrics import f1_score
 
 import stagetrack
-from stagetrack.errors import DataError
+from stagetrack.errors import BELOW_ONE, COUNT, FRACTION, NON_NEGATIVE, POSITIVE, DataError, Range, check_ranges
 from stagetrack.nn.stgcn import STGCN, scaled_blocks
 from stagetrack.nn.store import code_digest, model_key, sidecar_path
 from stagetrack.nn.training import one_thread
@@ -57,6 +57,17 @@ TRAINING_MODULES = (
     "stagetrack.skeletons.layouts",
     "stagetrack.skeletons.sequence",
 )
+
+
+# What each numeric parameter must satisfy.
+_RANGES = {
+    "window_s": POSITIVE, "fps": POSITIVE, "stride_s": POSITIVE, "width": POSITIVE, "lr": POSITIVE,
+    "dropout": BELOW_ONE, "momentum": BELOW_ONE, "weight_decay": NON_NEGATIVE,
+    "lr_steps": Range(lambda v: all(POSITIVE.holds(f) and f < 1 for f in v), "fractions of the epochs, each in (0, 1)"),
+    "epochs": COUNT, "batch_size": COUNT, "patience": COUNT,
+    "rotation_deg": NON_NEGATIVE, "scale": BELOW_ONE, "shift": NON_NEGATIVE, "speed": BELOW_ONE,
+    "min_confidence": Range(lambda v: v is None or FRACTION.holds(v), "null or a number in [0, 1]"),
+}
 
 
 class SkeletonRecognizer:
@@ -99,8 +110,6 @@ class SkeletonRecognizer:
     ) -> None:
         if optimizer not in OPTIMIZERS:
             raise DataError(f"recognizer: optimizer {optimizer!r}, expected one of {', '.join(OPTIMIZERS)}")
-        if window_s <= 0 or fps <= 0 or stride_s <= 0 or epochs < 1 or batch_size < 1:
-            raise DataError("recognizer: window_s, fps and stride_s must be positive, epochs and batch_size at least 1")
         self.layout = layout
         self.window_s = window_s
         self.fps = fps
@@ -125,6 +134,7 @@ class SkeletonRecognizer:
         self.patience = patience
         self.min_confidence = min_confidence
         self.random_state = random_state
+        check_ranges("recognizer", vars(self), _RANGES)
         self.skeleton_layout: Layout = get_layout(layout)
 
     # -- parameters -------------------------------------------------------------------------------

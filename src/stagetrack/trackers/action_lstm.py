@@ -8,6 +8,7 @@ import numpy as np
 import torch
 
 from stagetrack.durations import FittedTask, fit_durations
+from stagetrack.errors import NON_NEGATIVE, check_ranges
 from stagetrack.nn.networks import RecurrentNet
 from stagetrack.nn.training import Training, masked_binary_cross_entropy
 from stagetrack.nn.windows import Series
@@ -111,6 +112,7 @@ class ActionLSTM(WindowedTracker):
             random_state=random_state,
         )
         self.wait_s = wait_s
+        check_ranges(self.name, vars(self), {"wait_s": NON_NEGATIVE})
         # Row a: which instances have action a.
         self._observed_by_action = np.eye(self.task.n_actions, dtype=np.float32)[:, self.task.step_actions]
         self._x_view[:, 1:3] = duration_features(fitted)

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Union
 import numpy as np
 
 from stagetrack.durations import FittedTask
-from stagetrack.errors import DataError
+from stagetrack.errors import DataError, NotFittedError
 from stagetrack.observations import check_observations
 from stagetrack.trial import Trial
 
@@ -88,6 +88,19 @@ class Tracker(ABC):
         self._n_actions = fitted.task.n_actions
         self._soft_shape = (fitted.task.n_actions,)
         self.step_ = 0
+
+    def __getattr__(self, name: str) -> Any:
+        """Reached only for an attribute that is not set: a one-line NotFittedError instead of Python's bare one.
+
+        Learned and per-trial attributes are set by fitting (or loading) and by ``reset``, so a
+        missing one almost always means the tracker is used before that.
+        """
+        if name.startswith("__"):
+            raise AttributeError(name)
+        raise NotFittedError(
+            f"{getattr(type(self), 'name', type(self).__name__)}: {name!r} is not set yet: "
+            "fit() (or load()) the tracker before reset(), update() or get_state()"
+        )
 
     @classmethod
     def input_key(cls, source: InputSource) -> Hashable | None:

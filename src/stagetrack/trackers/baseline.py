@@ -14,7 +14,7 @@ import numpy as np
 from scipy.stats import norm
 
 from stagetrack.durations import FittedTask
-from stagetrack.errors import DataError
+from stagetrack.errors import PROBABILITY, check_ranges
 from stagetrack.trackers.base import Observation, Tracker
 
 # The rules only ask whether the last three observations agree, so a run is counted up to three.
@@ -131,8 +131,7 @@ class BaselineProb(_RuleTracker):
 
     def __init__(self, fitted: FittedTask, threshold: float = 0.9) -> None:
         super().__init__(fitted)
-        if not 0.0 < threshold <= 1.0:
-            raise DataError(f"baseline-prob: parameter 'threshold' must lie in (0, 1], got {threshold}")
+        check_ranges(self.name, {"threshold": threshold}, {"threshold": PROBABILITY})
         self.threshold = threshold
         self._completion_time = completion_times(fitted, threshold).tolist()
         self.reset()

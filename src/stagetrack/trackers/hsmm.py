@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from stagetrack.durations import FittedTask, step_durations
-from stagetrack.errors import DataError
+from stagetrack.errors import BELOW_ONE, FRACTION, NON_NEGATIVE, PROBABILITY, DataError, Range, check_ranges
 from stagetrack.observations import RecognizerOutputs, check_observations
 from stagetrack.trackers.base import Estimate, Estimates, Observation, Tracker
 from stagetrack.trackers.evidence import Evidence, fit_evidence, fixed_evidence, repeated, top_actions
@@ -76,6 +76,14 @@ BLOCK_FRAMES = 4096
 DURATIONS = ("fitted", "geometric")
 EVIDENCE = ("learned", "fixed")
 EMISSIONS = ("per-action", "per-step")
+_RANGES = {
+    "lag_s": Range(NON_NEGATIVE.holds, "a number of seconds >= 0"),
+    "top_weight": FRACTION,
+    "temper": PROBABILITY,
+    "overtime": BELOW_ONE,
+    "skip_shrinkage": Range(NON_NEGATIVE.holds, "a number of trials >= 0"),
+    "short_step_bias": Range(lambda v: v == "auto" or NON_NEGATIVE.holds(v), "'auto' or a number >= 0"),
+}
 
 
 class HSMM(Tracker):
@@ -135,18 +143,10 @@ class HSMM(Tracker):
         for flag, value in (("skips", skips), ("top1", top1)):
             if not isinstance(value, (bool, np.bool_)):
                 raise DataError(f"hsmm: parameter {flag!r} must be true or false, got {value!r}")
-        if not _is_number(lag_s) or not 0.0 <= lag_s < math.inf:
-            raise DataError(f"hsmm: parameter 'lag_s' must be a number of seconds >= 0, got {lag_s!r}")
-        if not _is_number(top_weight) or not 0.0 <= top_weight <= 1.0:
-            raise DataError(f"hsmm: parameter 'top_weight' must lie in [0, 1], got {top_weight!r}")
-        if not _is_number(temper) or not 0.0 < temper <= 1.0:
-            raise DataError(f"hsmm: parameter 'temper' must lie in (0, 1], got {temper!r}")
-        if not _is_number(overtime) or not 0.0 <= overtime < 1.0:
-            raise DataError(f"hsmm: parameter 'overtime' must lie in [0, 1), got {overtime!r}")
-        if not _is_number(skip_shrinkage) or not 0.0 <= skip_shrinkage < math.inf:
-            raise DataError(f"hsmm: parameter 'skip_shrinkage' must be a number of trials >= 0, got {skip_shrinkage!r}")
-        if short_step_bias != "auto" and not (_is_number(short_step_bias) and 0.0 <= short_step_bias < math.inf):
-            raise DataError(f"hsmm: parameter 'short_step_bias' must be 'auto' or a number >= 0, got {short_step_bias!r}")
+        check_ranges("hsmm", {
+            "lag_s": lag_s, "top_weight": top_weight, "temper": temper, "overtime": overtime,
+            "skip_shrinkage": skip_shrinkage, "short_step_bias": short_step_bias,
+        }, _RANGES)
         self.durations, self.evidence, self.skips, self.top1 = durations, evidence, bool(skips), bool(top1)
         self.emissions = emissions
         self.lag_s, self.temper, self.overtime = float(lag_s), float(temper), float(overtime)
@@ -315,6 +315,8 @@ class HSMM(Tracker):
 
     def estimate(self) -> Estimate:
         """The step, its probability and (unlagged) the expected seconds left in it, in the task, to every later step."""
+        if self.posterior_ is None:
+            self.reset()
         if self.lag_frames:
             return Estimate(self.step_, confidence=self.confidence_)
         steps, confidence, step_left, task_left = self._forecasts(self.posterior_[None])
@@ -528,10 +530,6 @@ class StreamBank:
 def _check_choice(parameter: str, value: Any, choices: tuple[str, ...]) -> None:
     if value not in choices:
         raise DataError(f"hsmm: parameter {parameter!r} must be one of {', '.join(map(repr, choices))}, got {value!r}")
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
 def _normalised(rows: np.ndarray) -> np.ndarray:

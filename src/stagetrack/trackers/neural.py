@@ -23,7 +23,7 @@ import torch
 
 import stagetrack
 from stagetrack.durations import FittedTask
-from stagetrack.errors import DataError
+from stagetrack.errors import COUNT, COUNT_OR_ZERO, FRACTION, POSITIVE, DataError, check_ranges
 from stagetrack.nn.networks import FrameRunner, RecurrentNet, state_from_lists, state_to_lists
 from stagetrack.nn.store import code_digest, sidecar_path
 from stagetrack.nn.sequences import carried_batches
@@ -72,6 +72,7 @@ class NeuralTracker(Tracker):
         self.layers = layers
         self.fc = fc
         self.random_state = random_state
+        check_ranges(self.name, vars(self), {"hidden": COUNT, "layers": COUNT, "fc": COUNT})
         # One step's network inputs, filled in place through a numpy view: no conversion per frame.
         self._x = torch.zeros(self.n_streams, self.n_inputs)
         self._x_view = self._x.numpy()
@@ -377,6 +378,10 @@ class WindowedTracker(NeuralTracker):
         self.batch_size = batch_size
         self.lr = lr
         self.inference = inference
+        check_ranges(self.name, vars(self), {
+            "window_s": POSITIVE, "stride_s": POSITIVE, "noise": FRACTION, "epochs": COUNT,
+            "min_steps": COUNT_OR_ZERO, "batch_size": COUNT, "lr": POSITIVE,
+        })
 
     @abstractmethod
     def _epoch_series(self, trials: list[Trial], rng: np.random.Generator) -> list[Series]:

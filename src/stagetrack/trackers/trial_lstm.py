@@ -20,7 +20,7 @@ import torch
 
 from stagetrack.datasets.synthetic import calibrate, draw_trial
 from stagetrack.durations import FittedTask
-from stagetrack.errors import DataError
+from stagetrack.errors import COUNT, COUNT_OR_ZERO, FRACTION, POSITIVE, PROBABILITY, Range, check_ranges
 from stagetrack.metrics import macro_f1
 from stagetrack.nn.networks import RecurrentNet
 from stagetrack.nn.sequences import block_frames, block_means, block_targets, frame_estimates, padded_batch
@@ -36,6 +36,13 @@ VALIDATION_NOISE = (0.0, 0.1, 0.2, 0.3, 0.5)
 #: Restart k > 0 starts its network from seed ``random_state + k * RESTART_SEED_STEP``: a prime far
 #: from the small seeds one passes as ``random_state``, so a restart does not repeat another seed's network.
 RESTART_SEED_STEP = 7919
+
+
+_RANGES = {
+    "rate_hz": POSITIVE, "noise_max": FRACTION, "recognizer_share": FRACTION, "max_epochs": COUNT, "batch_size": COUNT,
+    "lr": POSITIVE, "eval_every": COUNT, "sampled_trials": COUNT_OR_ZERO, "restarts": COUNT,
+    "early_confidence": Range(lambda v: v is None or PROBABILITY.holds(v), "null or a number in (0, 1]"),
+}
 
 
 class TrialLSTM(PerTaskNetwork):
@@ -107,15 +114,10 @@ class TrialLSTM(PerTaskNetwork):
         self.batch_size = batch_size
         self.lr = lr
         self.eval_every = eval_every
-        if not (isinstance(sampled_trials, int) and sampled_trials >= 0):
-            raise DataError(f"trial-lstm: parameter 'sampled_trials' must be an integer >= 0, got {sampled_trials!r}")
         self.sampled_trials = sampled_trials
-        if not (isinstance(restarts, int) and restarts >= 1):
-            raise DataError(f"trial-lstm: parameter 'restarts' must be an integer >= 1, got {restarts!r}")
         self.restarts = restarts
-        if early_confidence is not None and not (isinstance(early_confidence, (int, float)) and 0.0 < early_confidence <= 1.0):
-            raise DataError(f"trial-lstm: parameter 'early_confidence' must lie in (0, 1] or be None, got {early_confidence!r}")
         self.early_confidence = early_confidence
+        check_ranges(self.name, vars(self), _RANGES)
         self.block = block_frames(fitted.task.fps, rate_hz)
 
     @classmethod
