@@ -99,11 +99,11 @@ def steps_per_frame(changes: list[StateMessage], frames: range) -> np.ndarray:
 
 
 @contextmanager
-def service_process(*args: str, timeout_s: float = 20.0):
-    """``stagetrack serve ARGS`` in a child process; stopped with SIGTERM on leaving (see stop())."""
+def service_process(*args: str, timeout_s: float = 20.0, command: str = "serve"):
+    """``stagetrack serve ARGS`` (or another ``command``) in a child process; stopped with SIGTERM on leaving (see stop())."""
     # faulthandler: a service that does not stop dumps every thread's stack (see stop()).
     env = os.environ | {"PYTHONUNBUFFERED": "1", "PYTHONFAULTHANDLER": "1"}
-    process = subprocess.Popen([str(Path(sys.executable).parent / "stagetrack"), "serve", *args], cwd=REPO, env=env,
+    process = subprocess.Popen([str(Path(sys.executable).parent / "stagetrack"), command, *args], cwd=REPO, env=env,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         yield process

@@ -41,6 +41,11 @@ def run(*args):
         (["bench", "noise", "--methods", "hsmm[lag_s=1"],
          "error: --methods: unknown method(s) hsmm[lag_s=1 (its bracket is not closed); expected"),
         (["bench", "har"], "error: bench har needs --data DIR (or data: in --config)"),
+        (["train", "--method", "task-lstm", "--seed", "-1"], "error: --seed must be greater than or equal to 0"),
+        (["replay", "--synthetic", "lack_side_table", "--seed", "-1"], "error: --seed must be greater than or equal to 0"),
+        (["har", "train", "--data", ".", "--seed", "-1"], "error: --seed must be greater than or equal to 0"),
+        (["bench", "noise", "--methods", "task-lstm[lr=-1]"], "error: --methods: task-lstm: parameter 'lr' must be a number > 0, got -1"),
+        (["bench", "noise", "--methods", "hsmm[temper=2]"], "error: --methods: hsmm: parameter 'temper' must be a number in (0, 1], got 2"),
     ],
 )
 def test_a_bad_option_value_is_one_line_naming_the_flag(args, message, tmp_path):
@@ -95,9 +100,10 @@ def test_a_config_value_that_would_be_ignored_or_misread_is_an_error(tmp_path, t
         ("seed: 2\n", "seed: unknown option, did you mean seeds? (expected some of"),
         ("methods: baseline\n", "methods must be a list, e.g. [baseline] (got 'baseline')"),
         ("noise: 0.1\n", "noise must be a list, e.g. [0.1] (got 0.1)"),
+        ("data: /no/such/folder\n", "data: folder /no/such/folder does not exist"),
     ],
 )
-def test_a_config_key_spelt_as_its_flag_or_a_list_given_as_one_value_says_what_was_meant(tmp_path, text, message):
+def test_a_config_mistake_names_the_file_and_field_and_says_what_was_meant(tmp_path, text, message):
     path = tmp_path / "bench.yaml"
     path.write_text(text)
     result = run("bench", "noise", "--config", path, "--out", tmp_path)
@@ -164,6 +170,16 @@ def test_every_option_of_every_command_shows_its_default_or_that_it_is_required(
 def test_help_reads_plainly_without_restructuredtext_markup(command):
     result = CliRunner().invoke(app, [*command, "--help"])
     assert result.exit_code == 0 and "``" not in result.output, result.output
+
+
+@pytest.mark.parametrize("command", list(leaf_commands()), ids=" ".join)
+def test_help_paragraphs_are_single_lines_that_the_terminal_wraps(command):
+    click_command = typer.main.get_command(app)
+    for word in command:
+        click_command = click_command.commands[word]
+    # Rich keeps a docstring's line breaks, so a paragraph broken in the source is broken mid-sentence on screen.
+    broken = [p for p in (click_command.help or "").split("\n\n") if "\n" in p.strip()]
+    assert not broken, broken
 
 
 def test_version_prints_the_installed_version():

@@ -91,7 +91,7 @@ def test_a_soft_observation_weighs_the_emission_likelihoods():
 
 
 def test_a_soft_observation_without_mass_is_rejected():
-    with pytest.raises(DataError, match="no probability mass"):
+    with pytest.raises(DataError, match="no mass over the task.s actions, so no step has a probability"):
         HMMFilter(FITTED).update(np.zeros(TASK.n_actions))
 
 

@@ -7,7 +7,7 @@ import pytest
 from typer.main import get_command
 from typer.testing import CliRunner
 
-from livetools import client, endpoint, network, wait_alive
+from livetools import client, endpoint, network, service_process, stop, wait_alive
 from stagetrack.cli import app
 from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
 from stagetrack.durations import fit_durations
@@ -44,12 +44,64 @@ def fitted_files(tmp_path_factory):
 def test_synthetic_replay_runs_the_whole_loop_as_fast_as_possible():
     result = run("replay", "--synthetic", "lack_side_table", "--serve", "--speed", "0", "--station", "s1")
     assert result.exit_code == 0, result.output
-    output = " ".join(result.output.split())
-    assert "as fast as possible" in output and "× 0" not in output
-    frames = int(re.search(r"(\d+) frames as fast as possible", output).group(1))
-    assert f"sent {frames} frames" in output
-    steps = [int(step) for step in re.findall(r"frame \d+: step (\d+):", output)]
+    progress = " ".join(result.stderr.split())
+    assert "as fast as possible" in progress and "× 0" not in progress
+    frames = int(re.search(r"(\d+) frames as fast as possible", progress).group(1))
+    # The results on stdout, the progress on stderr: `replay ... | grep step` sees every change of step.
+    assert result.stdout.splitlines()[-1] == f"sent {frames} frames"
+    steps = [int(step) for step in re.findall(r"^frame \d+: step (\d+):", result.stdout, re.M)]
     assert steps[-1] == load_task("lack_side_table").n_steps - 1, "the tracker did not follow the trial to its end"
+    assert "frame " not in result.stderr and "replaying" not in result.stdout
+    assert re.search(r"^service listening on (tcp/127\.0\.0\.1:\d+): stagetrack state --connect \1$", result.stderr, re.M), result.stderr
+
+
+def test_replay_serve_listens_where_told_so_that_state_reaches_it():
+    where = endpoint()
+    args = ("--synthetic", "lack_side_table", "--serve", "--listen", where, "--station", "s1", "--linger", "30")
+    with service_process(*args, command="replay") as process, client(where) as session:
+        wait_alive(session, "s1", timeout_s=30)
+        asked = run("state", "s1", "--connect", where, "--no-scouting", "--timeout", "2")
+        out, err = stop(process)
+    assert asked.exit_code == 0 and '"station":"s1"' in asked.stdout, asked.output
+    assert f"service listening on {where}: stagetrack state --connect {where}" in err.splitlines()
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--listen", "tcp/127.0.0.1:0"), "--listen: with --serve, give a port other than 0"),
+    (("--mode", "client"), "--mode client: with --serve the service must listen"),
+    (("--model", "task-lstm.pt"), "--model: a synthetic trial has no data to fit step durations on; give --fitted too"),
+])
+def test_replay_serve_refuses_what_it_cannot_honour(args, message):
+    failure = one_line_failure("replay", "--synthetic", "lack_side_table", "--serve", *args)
+    assert failure.startswith(f"error: {message}") and "train_data" not in failure, failure
+
+
+def test_a_dashboard_on_port_0_says_and_serves_the_port_it_took(fitted_files):
+    import json
+    import urllib.request
+
+    from stagetrack.durations import FittedTask
+
+    config = ServeConfig.model_validate({"stations": [{"name": "s1"}], "zenoh": network(listen=[endpoint()]),
+                                         "dashboard": "127.0.0.1:0"})
+    with Service(config, {"s1": make_tracker("baseline", FittedTask.load(fitted_files["lack_side_table"]))}) as service:
+        url = service.dashboard_url
+        with urllib.request.urlopen(f"{url}api/stations", timeout=5) as response:
+            served = json.load(response)
+    assert re.fullmatch(r"http://127\.0\.0\.1:\d+/", url) and not url.endswith(":0/"), url
+    assert [s["station"] for s in served] == ["s1"]
+    result = run("serve", "--stations", "s1", "--fitted", fitted_files["lack_side_table"], "--listen", endpoint(),
+                 "--no-scouting", "--dashboard", "127.0.0.1:0", "--duration", "0.5")
+    assert result.exit_code == 0, result.output
+    assert re.search(r"dashboard http://127\.0\.0\.1:\d+/", result.output) and ":0/" not in result.output, result.output
+
+
+def test_the_trial_of_replay_s_help_is_in_the_shared_data(shared_data):
+    from stagetrack.datasets import open_data
+
+    trial = next(p for p in get_command(app).commands["replay"].params if p.name == "trial")
+    example = re.search(r"e\.g\. (\S+)", trial.help).group(1)
+    assert example in {t.name for t in open_data(shared_data).trials()}
 
 
 def test_synthetic_replay_takes_a_fitted_file_of_its_task_and_refuses_another(fitted_files):

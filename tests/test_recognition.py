@@ -229,7 +229,7 @@ def test_crossval_outputs_feed_bench_har(tmp_path):
 @pytest.mark.parametrize("name, value", [
     ("window_s", 0), ("width", 0), ("lr", 0.0), ("dropout", 1.0), ("momentum", -0.1), ("weight_decay", -1e-4),
     ("lr_steps", (0.5, 1.0)), ("epochs", 0), ("batch_size", 0), ("patience", 0), ("scale", 1.0), ("speed", -0.2),
-    ("min_confidence", 1.5),
+    ("min_confidence", 1.5), ("random_state", -1),
 ])
 def test_a_parameter_out_of_range_is_one_line_naming_it(name, value):
     with pytest.raises(DataError, match=f"parameter '{name}' must be .*, got "):
@@ -255,6 +255,8 @@ def test_har_commands_report_bad_input_in_one_line(tmp_path):
     for pair, expected in (("epochs=abc", "'epochs' must be an integer (got 'abc')"), ("causal=3", "'causal' must be true or false")):
         typed = runner.invoke(app, ["har", "crossval", "--data", str(data), "--param", pair, "--quiet"])
         assert typed.exit_code == 2 and expected in typed.output, typed.output
+    share = runner.invoke(app, ["har", "train", "--data", str(data), "--validation-share", "2"])
+    assert share.exit_code == 2 and "--validation-share must be less than or equal to 1" in share.output, share.output
     ranged = runner.invoke(app, ["har", "crossval", "--data", str(data), "--param", "lr=-1", "--quiet"])
     assert ranged.exit_code == 2 and "parameter 'lr' must be a number > 0, got -1" in ranged.output, ranged.output
     layout = runner.invoke(app, ["har", "crossval", "--data", str(data), "--param", "layout=openpose-coco18", "--quiet"])

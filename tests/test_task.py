@@ -164,6 +164,9 @@ def test_a_task_file_with_a_negative_action_id_or_not_utf8_is_one_line(tmp_path)
         ("actions: {0: NA, 1: a}\nsteps: [0, true, 0]\n", "steps.1: Input should be a valid integer"),
         ("actions: {0: NA, 1: a}\nsteps: [0, 1, 0]\nfps: .inf\n", "fps: Input should be a finite number"),
         ("actions: {0: NA, 1: ''}\nsteps: [0, 1, 0]\n", "actions.1: String should have at least 1 character"),
+        ("actions: {0: NA, 4: a}\nsteps: [4, 0]\n", r"steps: must begin and end with the null action 0 \(got \[4, 0\]\)"),
+        ("actions: {0: NA, 4: a}\nsteps: [0, 0]\n", r"steps: needs at least one step between the null steps at both ends \(got \[0, 0\]\)"),
+        ("actions: {0: NA, 4: a}\nsteps: [0, 4, 0, 4, 0]\n", "steps: only the first and last step may be null"),
     ],
 )
 def test_a_task_value_that_would_be_misread_is_an_error(tmp_path, text, message):

@@ -2,6 +2,7 @@
 
 import copy
 import json
+import math
 
 import numpy as np
 import pytest
@@ -118,6 +119,21 @@ def test_set_state_names_missing_fields(tracker):
         tracker.set_state({})
 
 
+def numeric(value) -> bool:
+    """A float, or a non-empty (nested) list of numbers."""
+    return isinstance(value, float) or (isinstance(value, list) and np.asarray(value, dtype=object).size > 0
+                                        and np.asarray(value).dtype.kind in "if")
+
+
+def damaged(value, number: float):
+    """``value`` with its first number replaced by ``number``."""
+    if isinstance(value, float):
+        return number
+    array = np.array(value, dtype=np.float64)
+    array.flat[0] = number
+    return array.tolist()
+
+
 def test_a_state_that_does_not_fit_is_refused_and_changes_nothing(tracker):
     run(tracker, OBSERVATIONS[:30])
     snapshot = json.loads(json.dumps(tracker.get_state()))
@@ -126,6 +142,9 @@ def test_a_state_that_does_not_fit_is_refused_and_changes_nothing(tracker):
     # A 1-D array one longer than the task's: the state of another task.
     wrong += [snapshot | {field: value + [0.0]} for field, value in snapshot.items()
               if isinstance(value, list) and value and all(isinstance(v, (int, float)) for v in value)]
+    # A damaged snapshot: a NaN in any field of numbers, a negative time or probability.
+    wrong += [snapshot | {field: damaged(value, math.nan)} for field, value in snapshot.items() if numeric(value)]
+    wrong += [snapshot | {field: damaged(value, -1.0)} for field in tracker.nonnegative_fields if numeric(value := snapshot[field])]
     for state in wrong:
         with pytest.raises(DataError, match="state"):
             tracker.set_state(state)

@@ -77,6 +77,14 @@ class BenchConfig(BaseModel):
         default=None, description="run folder; default runs/noise, runs/har-<predictions>, runs/synthetic-noise"
     )
 
+    @field_validator("data")
+    @classmethod
+    def _existing_folder(cls, path: Path | None) -> Path | None:
+        # Checked here, not when the data is read, so that the error names the file and field.
+        if path is not None and not path.is_dir():
+            raise ValueError(f"folder {path} does not exist" if not path.exists() else f"{path} is not a folder")
+        return path
+
     @field_validator("methods")
     @classmethod
     def _known_methods(cls, methods: list[str]) -> list[str]:

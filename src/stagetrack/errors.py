@@ -45,11 +45,12 @@ COUNT_OR_ZERO = Range(lambda v: _integer(v) and v >= 0, "an integer >= 0")
 
 
 def check_ranges(owner: str, params: Mapping[str, Any], ranges: Mapping[str, Range]) -> None:
-    """A one-line DataError for the first of ``params`` named in ``ranges`` whose value is outside its range.
+    """A one-line DataError for the first of ``params`` whose value is outside its range in ``ranges``.
 
     Checked where the parameters are given, so that a bad one is not found by torch or numpy
-    later, as a traceback from inside training.
+    later, as a traceback from inside training. Parameters without a range, and ranges of
+    parameters not given, are not checked.
     """
     for name, allowed in ranges.items():
-        if not allowed.holds(params[name]):
+        if name in params and not allowed.holds(params[name]):
             raise DataError(f"{owner}: parameter {name!r} must be {allowed.words}, got {params[name]!r}")

@@ -37,7 +37,7 @@ class Task(BaseModel):
     fps: float = Field(default=30.0, gt=0, allow_inf_nan=False)
     # Keys stay lax: a JSON task file writes them as strings.
     actions: dict[int, Annotated[str, Field(min_length=1)]]
-    steps: list[StrictInt] = Field(min_length=3)
+    steps: list[StrictInt]
 
     @field_validator("actions")
     @classmethod
@@ -57,8 +57,10 @@ class Task(BaseModel):
         unknown = sorted(set(steps) - set(info.data.get("actions", steps)))
         if unknown:
             raise ValueError(f"action ids {unknown} are not in 'actions'")
-        if steps[0] != NULL or steps[-1] != NULL:
-            raise ValueError("must begin and end with the null action 0")
+        if not steps or steps[0] != NULL or steps[-1] != NULL:
+            raise ValueError(f"must begin and end with the null action 0 (got {steps})")
+        if len(steps) < 3:
+            raise ValueError(f"needs at least one step between the null steps at both ends (got {steps})")
         if NULL in steps[1:-1]:
             raise ValueError("only the first and last step may be null")
         return steps

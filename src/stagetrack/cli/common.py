@@ -85,6 +85,9 @@ JobsOption = Annotated[
 ]
 
 
+SeedOption = Annotated[int, typer.Option("--seed", help="split seed", min=0)]
+
+
 def out_option(default: str) -> Any:
     """The ``--out`` option of a benchmark command, whose default folder ``default`` describes."""
     return Annotated[Optional[Path], typer.Option("--out", help="run folder to write", show_default=default)]

@@ -13,6 +13,7 @@ from typing import Annotated, Any, Optional
 import typer
 
 from stagetrack.cli.common import (
+    SeedOption,
     SplitOption,
     TasksOption,
     command_line,
@@ -53,12 +54,14 @@ def har_layouts() -> None:
 
 @har_app.command("params")
 def har_params() -> None:
-    """The recognizer's parameters and their defaults, as a YAML file that `--params` reads."""
+    """The recognizer's parameters, their defaults and ranges, as a YAML file that `--params` reads."""
     from stagetrack.recognition import SkeletonRecognizer
 
+    ranges = SkeletonRecognizer.param_ranges
     for name, value in SkeletonRecognizer().get_params().items():
         # The layout is --layout's: shown, but commented out, so that the output reads back as --params.
-        print(f"# {name}: {json.dumps(value)}  (set with --layout)" if name == "layout" else f"{name}: {json.dumps(value)}")
+        line = f"# {name}: {json.dumps(value)}  (set with --layout)" if name == "layout" else f"{name}: {json.dumps(value)}"
+        print(f"{line}  # {ranges[name].words}" if name in ranges else line)
 
 
 @har_app.command("train")
@@ -68,10 +71,13 @@ def har_train(
     layout: LayoutOption = "ha4m-upskel",
     tasks: TasksOption = None,
     split: SplitOption = "random",
-    seed: Annotated[int, typer.Option("--seed", help="split seed")] = 0,
+    seed: SeedOption = 0,
     validation_share: Annotated[
         float,
-        typer.Option("--validation-share", help="share of training trials held out when the split has no validation trials"),
+        typer.Option(
+            "--validation-share", help="share of training trials held out when the split has no validation trials",
+            min=0.0, max=1.0,
+        ),
     ] = 0.1,
     param: ParamOption = None,
     params: ParamsFileOption = None,
@@ -81,8 +87,7 @@ def har_train(
 ) -> None:
     """Train on a split's training trials, stop early on its validation trials; save checkpoint + JSON sidecar.
 
-    A split without validation trials (HA4M's bundles) lends `--validation-share` of its
-    training trials, drawn with the split seed.
+    A split without validation trials (HA4M's bundles) lends `--validation-share` of its training trials, drawn with the split seed.
     """
     from stagetrack.recognition.crossval import load_or_fit
     from stagetrack.recognition.recognizer import SkeletonRecognizer

@@ -12,12 +12,13 @@ import socket
 import threading
 import time
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Callable, Optional
 
 import typer
-from pydantic import BaseModel
+from pydantic import BaseModel, ValidationError
 
-from stagetrack.cli.common import console, csv_list, reports_data_errors
+from stagetrack.cli.common import csv_list, note, reports_data_errors
+from stagetrack.errors import DataError
 from stagetrack.live.config import ServeConfig, TrackerSpec, ZenohSettings
 from stagetrack.live.replay import DEFAULT_RECOGNIZER, SYNTHETIC_NOISE
 from stagetrack.live.schema import STATION_PATTERN, state_key, station_of
@@ -59,13 +60,37 @@ def non_negative(value: Optional[float]) -> Optional[float]:
     return value
 
 
+def accepted_by(model: type[BaseModel], field: str, parse: Callable[[Any], Any] = lambda v: v) -> Callable:
+    """Typer callback: the value, if ``model``'s ``field`` accepts it (``parse``d first; None passes).
+
+    The flag is checked by its configuration field's own rules, so that its error names the flag
+    and not the field.
+    """
+
+    def check(value):
+        if value is not None:
+            try:
+                model.model_validate({field: parse(value)})
+            except ValidationError as error:
+                # The other fields' errors (a ServeConfig without stations) are not this flag's.
+                problem = next((e for e in error.errors() if e["loc"][:1] == (field,)), None)
+                if problem is not None:
+                    shown = f"{value:g}" if isinstance(value, float) else repr(value)
+                    raise typer.BadParameter(f"{problem['msg'].removeprefix('Value error, ')} (got {shown})") from None
+        return value
+
+    return check
+
+
 ConnectOption = Annotated[Optional[str], typer.Option(
     "--connect", help="comma-separated Zenoh endpoints of peers or a router, e.g. tcp/127.0.0.1:7447",
-    show_default="none: peers found by scouting")]
+    show_default="none: peers found by scouting", callback=accepted_by(ZenohSettings, "connect", csv_list))]
 ListenOption = Annotated[Optional[str], typer.Option(
-    "--listen", help="comma-separated Zenoh endpoints to listen on", show_default="Zenoh's")]
+    "--listen", help="comma-separated Zenoh endpoints to listen on", show_default="Zenoh's; with --serve a free loopback port",
+    callback=accepted_by(ZenohSettings, "listen", csv_list))]
 ModeOption = Annotated[Optional[str], typer.Option(
-    "--mode", help="Zenoh mode: peer (brokerless), client or router", show_default=_default(ZenohSettings, "mode"))]
+    "--mode", help="Zenoh mode: peer (brokerless), client or router", show_default=_default(ZenohSettings, "mode"),
+    callback=accepted_by(ZenohSettings, "mode"))]
 ScoutingOption = Annotated[Optional[bool], typer.Option(
     "--scouting/--no-scouting", help="multicast scouting for peers", show_default=_flag_default(ZenohSettings, "scouting", "scouting"))]
 MethodOption = Annotated[Optional[str], typer.Option(
@@ -78,7 +103,8 @@ ModelOption = Annotated[Optional[Path], typer.Option("--model", help="saved trac
 TrainDataOption = Annotated[Optional[Path], typer.Option(
     "--train-data", help="data folder to fit the tracker on at start-up", show_default="none")]
 DashboardOption = Annotated[Optional[str], typer.Option(
-    "--dashboard", help="serve the web dashboard at HOST:PORT, e.g. 127.0.0.1:8000", show_default="no dashboard")]
+    "--dashboard", help="serve the web dashboard at HOST:PORT, e.g. 127.0.0.1:8000 (port 0: a free one)",
+    show_default="no dashboard", callback=accepted_by(ServeConfig, "dashboard"))]
 VerboseOption = Annotated[bool, typer.Option("--verbose", "-v", help="log every start-up step", show_default="off")]
 
 
@@ -97,7 +123,8 @@ def _logging(verbose: bool) -> None:
 @reports_data_errors
 def serve(
     config: Annotated[Optional[Path], typer.Option("--config", help="YAML file of service options and stations", show_default="none")] = None,
-    stations: Annotated[Optional[str], typer.Option("--stations", help="comma-separated station names", show_default="the config file's")] = None,
+    stations: Annotated[Optional[str], typer.Option(
+        "--stations", help="comma-separated station names", show_default="the config file's", callback=station_names)] = None,
     method: MethodOption = None,
     task: TaskOption = None,
     fitted: FittedOption = None,
@@ -106,11 +133,14 @@ def serve(
     select: Annotated[Optional[str], typer.Option(
         "--select", help="serve only stations matching this key expression chunk, e.g. 'line_a$*'", show_default="all stations")] = None,
     publish: Annotated[Optional[str], typer.Option(
-        "--publish", help="'change': on a change of step; 'frame': after every frame", show_default=_default(ServeConfig, "publish"))] = None,
+        "--publish", help="'change': on a change of step; 'frame': after every frame", show_default=_default(ServeConfig, "publish"),
+        callback=accepted_by(ServeConfig, "publish"))] = None,
     rate: Annotated[Optional[float], typer.Option(
-        "--rate", help="publish every station's state at this rate too (Hz)", show_default=_default(ServeConfig, "rate_hz"))] = None,
+        "--rate", help="publish every station's state at this rate too (Hz)", show_default=_default(ServeConfig, "rate_hz"),
+        callback=accepted_by(ServeConfig, "rate_hz"))] = None,
     stale_after: Annotated[Optional[float], typer.Option(
-        "--stale-after", help="seconds of silence before a station is stale", show_default=_default(ServeConfig, "stale_after_s"))] = None,
+        "--stale-after", help="seconds of silence before a station is stale", show_default=_default(ServeConfig, "stale_after_s"),
+        callback=accepted_by(ServeConfig, "stale_after_s"))] = None,
     state_dir: Annotated[Optional[Path], typer.Option(
         "--state-dir", help="folder of per-station snapshots: resume from them", show_default="no snapshots")] = None,
     dashboard: DashboardOption = None,
@@ -130,6 +160,8 @@ def serve(
     from stagetrack.live.service import Service
 
     _logging(verbose)
+    if config is None and stations is None:
+        raise DataError("give --stations NAMES (comma-separated) or --config FILE (a plant file with its stations)")
     settings = load_serve_config(
         config,
         stations=[{"name": n} for n in csv_list(stations)] if stations else None,
@@ -144,10 +176,10 @@ def serve(
         signal.signal(signum, lambda *_: stop.set())
     with service:
         n = len(service.stations)
-        console.print(f"serving {n} {_plural('station', n)} as {service.service_id}"
-                      + (f"; dashboard http://{settings.dashboard}/" if settings.dashboard else ""), highlight=False)
+        note(f"serving {n} {_plural('station', n)} as {service.service_id}"
+             + (f"; dashboard {service.dashboard_url}" if service.dashboard_url else ""), markup=False)
         wait_for_stop(stop, duration)
-    console.print(f"stopped: {json.dumps(service.stats()['counts'])}", highlight=False)
+    note(f"stopped: {json.dumps(service.stats()['counts'])}", markup=False)
 
 
 #: How often the waiting main thread wakes up. A signal that one of Zenoh's own threads receives
@@ -171,7 +203,7 @@ def replay(
     station: Annotated[str, typer.Option("--station", help="station to publish to", callback=station_name)] = "station_1",
     data: Annotated[Optional[Path], typer.Option("--data", help="data folder of the real trial", show_default="none")] = None,
     trial: Annotated[Optional[str], typer.Option(
-        "--trial", help="real trial name, e.g. Lack_TV_Bench/0007_oak_floor_01_01_2019_08_14_17_17", show_default="none")] = None,
+        "--trial", help="real trial name, e.g. Lack_TV_Bench/0006_black_table_04_02_2019_08_20_12_00", show_default="none")] = None,
     predictions: Annotated[Optional[str], typer.Option(
         "--predictions", help="recognizer whose outputs to replay", show_default=DEFAULT_RECOGNIZER)] = None,
     soft: Annotated[bool, typer.Option("--soft/--top1", help="replay probability vectors instead of top-1", show_default="--top1")] = False,
@@ -180,7 +212,7 @@ def replay(
         show_default=f"none; {SYNTHETIC_NOISE:g} with --synthetic")] = None,
     synthetic: Annotated[Optional[str], typer.Option(
         "--synthetic", help="replay a synthetic trial of this built-in task", show_default="none")] = None,
-    seed: Annotated[int, typer.Option("--seed", help="seed of the synthetic trial")] = 0,
+    seed: Annotated[int, typer.Option("--seed", help="seed of the synthetic trial", min=0)] = 0,
     speed: Annotated[float, typer.Option("--speed", help="× real time; 0: as fast as possible", callback=non_negative)] = 1.0,
     with_service: Annotated[bool, typer.Option(
         "--serve", help="also run the service in this process (the whole loop in one command)", show_default="off")] = False,
@@ -197,8 +229,6 @@ def replay(
     verbose: VerboseOption = False,
 ) -> None:
     """Play a recorded trial (a real IKEA ASM video's recognizer output, or a synthetic trial) into the service."""
-    import zenoh
-
     from stagetrack.live.replay import recorded_trial, replay as play, synthetic_recording
 
     _logging(verbose)
@@ -211,21 +241,37 @@ def replay(
     network = _zenoh(connect, listen, mode, scouting)
     with contextlib.ExitStack() as stack:
         if with_service:
-            endpoint = f"tcp/127.0.0.1:{free_port()}"
+            served = _own_service_network(network)
             # Entered as a context: a failure or Ctrl-C later on still stops it, or its Zenoh session keeps the process alive.
-            stack.enter_context(_demo_service(station, recording, data, method, fitted, model, dashboard, endpoint))
-            network = {"connect": [endpoint], "scouting": False, "mode": "peer"}
-            if dashboard:
-                console.print(f"dashboard: http://{dashboard}/", highlight=False)
+            service = stack.enter_context(_demo_service(station, recording, data, method, fitted, model, dashboard, served))
+            endpoints = ",".join(served["listen"])
+            note(f"service listening on {endpoints}: stagetrack state --connect {endpoints}", markup=False)
+            if service.dashboard_url:
+                note(f"dashboard: {service.dashboard_url}", markup=False)
+            network = {"connect": served["listen"][:1], "scouting": False, "mode": "peer"}
         settings = ZenohSettings.model_validate({k: v for k, v in network.items() if v is not None})
-        console.print(f"replaying {recording.trial.name} ({recording.source}, {len(recording.observations)} frames "
-                      f"{_pace(recording.trial.fps, speed)}) to station {station}", highlight=False)
-        with zenoh.open(settings.zenoh_config()) as session:
+        with settings.open() as session:
+            note(f"replaying {recording.trial.name} ({recording.source}, {len(recording.observations)} frames "
+                 f"{_pace(recording.trial.fps, speed)}) to station {station}", markup=False)
             subscriber = session.declare_subscriber(state_key(station), _print_state)
             sent = play(session, station, recording, speed)
             time.sleep(max(linger, 0.5) if with_service else 0.5)
             subscriber.undeclare()
-    console.print(f"sent {sent} frames", highlight=False)
+    print(f"sent {sent} frames", flush=True)
+
+
+def _own_service_network(network: dict) -> dict:
+    """The Zenoh settings of ``replay --serve``'s service: the flags', listening on ``--listen`` (else a free loopback port).
+
+    Scouting stays off unless asked for, so that a demo meets no other service by chance.
+    """
+    listen = network["listen"] or [f"tcp/127.0.0.1:{free_port()}"]
+    # The replay and `stagetrack state` connect to the service, so it must listen on a port known in advance.
+    if network["mode"] == "client":
+        raise DataError("--mode client: with --serve the service must listen; give peer or router")
+    if any(re.search(r":0(?=$|[?#])", endpoint) for endpoint in listen):
+        raise DataError(f"--listen: with --serve, give a port other than 0, to connect to (got {','.join(listen)!r})")
+    return {k: v for k, v in network.items() if v is not None} | {"listen": listen, "scouting": bool(network["scouting"])}
 
 
 def _pace(fps: float, speed: float) -> str:
@@ -238,20 +284,22 @@ def _plural(noun: str, n: int) -> str:
     return noun if n == 1 else f"{noun}s"
 
 
-def _demo_service(station, recording, data, method, fitted, model, dashboard, endpoint):
-    """A service for the one station of a replay, with a tracker that never saw the replayed trial."""
+def _demo_service(station, recording, data, method, fitted, model, dashboard, network: dict):
+    """A service for the one station of a replay on Zenoh ``network``, with a tracker that never saw the replayed trial."""
     from stagetrack.live.service import Service
 
     tracker = _tracker(method or _default(TrackerSpec, "method"), recording.builtin_task, fitted, model, None)
     trackers = None
     if fitted is None and model is None and recording.synthetic:
         trackers = {station: _synthetic_fit(tracker["method"], recording)}
+    elif fitted is None and recording.synthetic:
+        raise DataError("--model: a synthetic trial has no data to fit step durations on; give --fitted too (the model's task's)")
     elif fitted is None:
         tracker |= {"train_data": data, "exclude": [recording.trial.name]}
     config = ServeConfig.model_validate({
         "stations": [{"name": station}],
         "tracker": None if trackers else {k: v for k, v in tracker.items() if v is not None},
-        "zenoh": {"listen": [endpoint], "scouting": False},
+        "zenoh": network,
         "dashboard": dashboard,
     })
     return Service(config, trackers)
@@ -274,7 +322,8 @@ def _print_state(sample) -> None:
     if state.reason in ("change", "final", "stale", "resume"):
         confidence = "" if state.confidence is None else f"  confidence {state.confidence:.2f}"
         left = "" if state.step_remaining_s is None else f"  {state.step_remaining_s:.1f} s left in step"
-        console.print(f"frame {state.frame}: step {state.step_name}{confidence}{left} [{state.reason}]", highlight=False, markup=False)
+        # A result, on stdout (the progress is on stderr): `replay ... | grep step` sees it as it comes.
+        print(f"frame {state.frame}: step {state.step_name}{confidence}{left} [{state.reason}]", flush=True)
 
 
 @reports_data_errors
@@ -297,7 +346,7 @@ def state(
     wanted = None if stats else csv_list(stations) or None
     keys = [stats_key("*")] if stats else [state_key(s) for s in wanted or ["*"]]
     answered = set()
-    with zenoh.open(ZenohSettings.model_validate(network).zenoh_config()) as session:
+    with ZenohSettings.model_validate(network).open() as session:
         time.sleep(0.3)  # let the peers discover each other
         for key in keys:
             for reply in session.get(key, target=zenoh.QueryTarget.ALL, timeout=timeout):
@@ -307,7 +356,7 @@ def state(
                     answered.add(station_of(str(reply.ok.key_expr)))
     silent = _silent(wanted, answered)
     if silent:
-        console.print(f"no answer within {timeout:g} s from {silent}", highlight=False, markup=False, soft_wrap=True)
+        note(f"no answer within {timeout:g} s from {silent}", markup=False)
         raise typer.Exit(1)
 
 

@@ -22,10 +22,11 @@ baseline,baseline-prob,hmm,hmm-viterbi,hsmm --out runs/real/hsmm-timing``.)
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any, Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from stagetrack.config import read_options
 from stagetrack.datasets.synthetic import SYNTHETIC_PREFIX
@@ -36,6 +37,38 @@ from stagetrack.task import describe_validation_error, load_task
 
 #: The tracker fields that belong to one task: a station of another task does not inherit them.
 TASK_FIELDS = ("fitted", "model")
+#: Zenoh's protocols whose address is HOST:PORT.
+IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+#: How a Zenoh endpoint is written, for error messages.
+ENDPOINT_FORM = "PROTOCOL/ADDRESS, e.g. tcp/127.0.0.1:7447"
+
+
+def host_port(address: str, form: str = "HOST:PORT, e.g. 127.0.0.1:8000") -> tuple[str, int]:
+    """The host and port of ``HOST:PORT`` (port 0: any free one); a ValueError saying what ``form`` was expected."""
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"expected {form}")
+    if int(port) > 65535:
+        raise ValueError("port must be 0..65535")
+    return host, int(port)
+
+
+def check_endpoint(endpoint: str) -> str:
+    """The endpoint, if it has Zenoh's form ``PROTOCOL/ADDRESS`` (and a port 0..65535 where the address is HOST:PORT)."""
+    protocol, _, address = endpoint.partition("/")
+    address = re.split(r"[?#]", address)[0]
+    if not re.fullmatch(r"[a-z][a-z0-9-]*", protocol) or not address:
+        raise ValueError(f"expected {ENDPOINT_FORM}")
+    if protocol in IP_PROTOCOLS:
+        host_port(address, ENDPOINT_FORM)
+    return endpoint
+
+
+def zenoh_problem(error: Exception) -> str:
+    """Zenoh's error message without its Rust wrappers and source locations (``at /root/.cargo/...rs:61.``)."""
+    text = str(error)
+    wrapped = re.search(r'msg: "(.*?)", location', text)
+    return re.sub(r" at \S+\.rs:\d+\.?", "", wrapped.group(1) if wrapped else text)
 
 
 class TrackerSpec(BaseModel):
@@ -61,9 +94,9 @@ class TrackerSpec(BaseModel):
     @model_validator(mode="after")
     def _durations_from_somewhere(self) -> TrackerSpec:
         if self.fitted is None and self.train_data is None:
-            raise ValueError("give 'fitted' (a fitted-durations JSON) or 'train_data' (a data folder to fit on)")
+            raise ValueError("give 'fitted' (--fitted: a fitted-durations JSON) or 'train_data' (--train-data: a data folder to fit on)")
         if self.fitted is None and self.task is None:
-            raise ValueError("with 'train_data' and no 'fitted' file, name the 'task'")
+            raise ValueError("with 'train_data' and no 'fitted' file, name the 'task' (--task)")
         return self
 
     def key(self) -> str:
@@ -96,6 +129,11 @@ class ZenohSettings(BaseModel):
     scouting: bool = True
     config: Optional[Path] = None
 
+    @field_validator("connect", "listen")
+    @classmethod
+    def _endpoints(cls, endpoints: list[str]) -> list[str]:
+        return [check_endpoint(e) for e in endpoints]
+
     def zenoh_config(self):
         """The :class:`zenoh.Config` these settings describe."""
         import zenoh
@@ -109,8 +147,17 @@ class ZenohSettings(BaseModel):
                 config.insert_json5("listen/endpoints", json.dumps(self.listen))
             config.insert_json5("scouting/multicast/enabled", json.dumps(self.scouting))
         except zenoh.ZError as error:
-            raise DataError(f"{self.config or 'zenoh options'}: invalid Zenoh configuration: {error}") from error
+            raise DataError(f"{self.config or 'zenoh options'}: invalid Zenoh configuration: {zenoh_problem(error)}") from error
         return config
+
+    def open(self):
+        """A Zenoh session with these settings; a one-line DataError if Zenoh refuses them (e.g. a port in use)."""
+        import zenoh
+
+        try:
+            return zenoh.open(self.zenoh_config())
+        except zenoh.ZError as error:
+            raise DataError(f"cannot open a Zenoh session: {zenoh_problem(error)}") from error
 
 
 class ServeConfig(BaseModel):
@@ -133,6 +180,13 @@ class ServeConfig(BaseModel):
     state_dir: Optional[Path] = Field(default=None, description="per-station snapshots: resume from them on start")
     dashboard: Optional[str] = Field(default=None, description="HOST:PORT of the web dashboard; None: no dashboard")
     ros: bool = Field(default=False, description="also publish /<station>/assembly_state on ROS 2")
+
+    @field_validator("dashboard")
+    @classmethod
+    def _dashboard_address(cls, address: Optional[str]) -> Optional[str]:
+        if address is not None:
+            host_port(address)
+        return address
 
     @model_validator(mode="after")
     def _unique_stations(self) -> ServeConfig:

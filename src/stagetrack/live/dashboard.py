@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import socket
 import threading
 import time
 from importlib import resources
@@ -22,6 +23,7 @@ from fastapi.responses import FileResponse, StreamingResponse
 from fastapi.staticfiles import StaticFiles
 
 from stagetrack.errors import DataError
+from stagetrack.live.config import host_port
 
 POLL_S = 0.2
 STATIC = resources.files("stagetrack") / "live" / "static"
@@ -86,40 +88,57 @@ async def _changes(service, request, stopping: threading.Event):
 
 
 class DashboardServer:
-    """The dashboard of ``service`` served by uvicorn at ``address`` (``HOST:PORT``) in a background thread."""
+    """The dashboard of ``service`` served by uvicorn at ``address`` (``HOST:PORT``; port 0: a free one) in a background thread."""
 
     def __init__(self, service, address: str) -> None:
         import uvicorn
 
-        host, _, port = address.rpartition(":")
-        if not host or not port.isdigit():
-            raise DataError(f"dashboard {address!r}: expected HOST:PORT, e.g. 127.0.0.1:8000")
+        try:
+            self._host, self._port = host_port(address)
+        except ValueError as error:
+            raise DataError(f"dashboard {address!r}: {error}") from None
         self.address = address
         self._stopping = threading.Event()
-        config = uvicorn.Config(create_app(service, self._stopping), host=host, port=int(port), log_level="warning",
-                                timeout_graceful_shutdown=2)
+        config = uvicorn.Config(create_app(service, self._stopping), log_level="warning", timeout_graceful_shutdown=2)
         self._server = uvicorn.Server(config)
+        self._socket: socket.socket | None = None
         self._thread = threading.Thread(target=self._serve, name="stagetrack-dashboard", daemon=True)
 
     def _serve(self) -> None:
         try:
-            self._server.run()
+            self._server.run(sockets=[self._socket])
         except SystemExit:
-            # uvicorn exits when it cannot bind; start() sees the thread end and says so in one line.
+            # uvicorn exits when it cannot start; start() sees the thread end and says so in one line.
             pass
 
     def start(self, timeout_s: float = 10.0) -> DashboardServer:
-        """Start serving; a DataError if the server is not up within ``timeout_s`` (e.g. the port is taken)."""
+        """Start serving; a DataError if the port cannot be bound or the server is not up within ``timeout_s``."""
+        # Bound here rather than by uvicorn: a port in use is then one line (uvicorn logs it, then exits),
+        # and the port that port 0 chose is known.
+        try:
+            family = socket.getaddrinfo(self._host, self._port, type=socket.SOCK_STREAM)[0][0]
+            self._socket = socket.create_server((self._host, self._port), family=family)
+        except OSError as error:
+            raise DataError(f"dashboard {self.address}: cannot listen: {error.strerror or error}") from None
         self._thread.start()
         deadline = time.monotonic() + timeout_s
         while not self._server.started:
             if not self._thread.is_alive() or time.monotonic() > deadline:
-                raise DataError(f"dashboard {self.address}: the web server did not start (is the port in use?)")
+                self.close()
+                raise DataError(f"dashboard {self.address}: the web server did not start")
             time.sleep(0.02)
         return self
+
+    @property
+    def url(self) -> str:
+        """The page's address once started, with the port actually bound (the one chosen for port 0)."""
+        return f"http://{self._host}:{self._socket.getsockname()[1]}/"
 
     def close(self) -> None:
         """End the event streams and stop the server."""
         self._stopping.set()
         self._server.should_exit = True
-        self._thread.join(timeout=5)
+        if self._thread.is_alive():
+            self._thread.join(timeout=5)
+        if self._socket is not None:
+            self._socket.close()

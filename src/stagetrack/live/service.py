@@ -62,6 +62,8 @@ class Service:
         self._session = None
         self._ticker: threading.Thread | None = None
         self._extras: list[Any] = []
+        #: The dashboard's address once started (None: no dashboard).
+        self.dashboard_url: str | None = None
 
     # -- life cycle --------------------------------------------------------------------------------
 
@@ -72,7 +74,7 @@ class Service:
         resumed = self._restore()
         # Zenoh's own log (RUST_LOG=warn for more): errors only by default.
         zenoh.init_log_from_env_or("error")
-        self._session = zenoh.open(self.config.zenoh.zenoh_config())
+        self._session = self.config.zenoh.open()
         self.service_id = str(self._session.zid())
         # One BLAS thread for the whole process, before the subscriber delivers the first
         # observation: a tracker's small matrix products only lose by being split across threads
@@ -144,7 +146,9 @@ class Service:
         if self.config.dashboard:
             from stagetrack.live.dashboard import DashboardServer
 
-            self._extras.append(DashboardServer(self, self.config.dashboard).start())
+            server = DashboardServer(self, self.config.dashboard).start()
+            self._extras.append(server)
+            self.dashboard_url = server.url
         if self.config.ros:
             from stagetrack.live.ros import RosBridge
 

@@ -24,7 +24,7 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -32,7 +32,7 @@ import torch.nn.functional as F
 from sklearn.metrics import f1_score
 
 import stagetrack
-from stagetrack.errors import BELOW_ONE, COUNT, FRACTION, NON_NEGATIVE, POSITIVE, DataError, Range, check_ranges
+from stagetrack.errors import BELOW_ONE, COUNT, COUNT_OR_ZERO, FRACTION, NON_NEGATIVE, POSITIVE, DataError, Range, check_ranges
 from stagetrack.nn.stgcn import STGCN, scaled_blocks
 from stagetrack.nn.store import code_digest, model_key, sidecar_path
 from stagetrack.nn.training import one_thread
@@ -66,6 +66,7 @@ _RANGES = {
     "lr_steps": Range(lambda v: all(POSITIVE.holds(f) and f < 1 for f in v), "fractions of the epochs, each in (0, 1)"),
     "epochs": COUNT, "batch_size": COUNT, "patience": COUNT,
     "rotation_deg": NON_NEGATIVE, "scale": BELOW_ONE, "shift": NON_NEGATIVE, "speed": BELOW_ONE,
+    "random_state": COUNT_OR_ZERO,
     "min_confidence": Range(lambda v: v is None or FRACTION.holds(v), "null or a number in [0, 1]"),
 }
 
@@ -80,6 +81,9 @@ class SkeletonRecognizer:
     second frame of a 30 fps camera); ``width`` scales every block's channels (1 = the paper's
     64-128-256).
     """
+
+    #: What each numeric parameter must satisfy (checked by the constructor, listed by ``har params``).
+    param_ranges: ClassVar[Mapping[str, Range]] = _RANGES
 
     def __init__(
         self,
@@ -134,7 +138,7 @@ class SkeletonRecognizer:
         self.patience = patience
         self.min_confidence = min_confidence
         self.random_state = random_state
-        check_ranges("recognizer", vars(self), _RANGES)
+        check_ranges("recognizer", vars(self), self.param_ranges)
         self.skeleton_layout: Layout = get_layout(layout)
 
     # -- parameters -------------------------------------------------------------------------------

@@ -15,7 +15,7 @@ from typing import Any
 import yaml
 
 from stagetrack.durations import FittedTask
-from stagetrack.errors import DataError
+from stagetrack.errors import DataError, check_ranges
 from stagetrack.trackers.base import Estimate, Estimates, Observation, Tracker
 
 # Imported on first use, so that the neural trackers need torch only when they are asked for.
@@ -64,12 +64,14 @@ def tracker_params(name: str) -> list[str] | None:
 
 
 def check_params(name: str, params: dict[str, Any]) -> None:
-    """A DataError naming the parameters of method ``name`` if ``params`` holds one it does not take."""
+    """A DataError naming the parameters of method ``name`` if ``params`` holds one it does not take, or one out of range."""
     accepted = tracker_params(name) if params else []
     unknown = [key for key in params if accepted is not None and key not in accepted]
     if unknown:
         takes = f"{parse_method(name)[0]} takes {', '.join(accepted) if accepted else 'none'}"
         raise DataError(f"method {name!r}: unexpected keyword argument {', '.join(map(repr, unknown))}; {takes}")
+    if params:
+        check_ranges(parse_method(name)[0], params, tracker_class(name).param_ranges)
 
 
 def make_tracker(name: str, fitted: FittedTask, **params) -> Tracker:

@@ -75,6 +75,7 @@ class ActionLSTM(WindowedTracker):
 
     name = "action-lstm"
     state_fields = (*WindowedTracker.state_fields, "previous")
+    param_ranges = {**WindowedTracker.param_ranges, "wait_s": NON_NEGATIVE}
     training_modules = (*WindowedTracker.training_modules, "stagetrack.durations", "stagetrack.splits")
 
     def __init__(
@@ -112,7 +113,7 @@ class ActionLSTM(WindowedTracker):
             random_state=random_state,
         )
         self.wait_s = wait_s
-        check_ranges(self.name, vars(self), {"wait_s": NON_NEGATIVE})
+        check_ranges(self.name, vars(self), self.param_ranges)
         # Row a: which instances have action a.
         self._observed_by_action = np.eye(self.task.n_actions, dtype=np.float32)[:, self.task.step_actions]
         self._x_view[:, 1:3] = duration_features(fitted)

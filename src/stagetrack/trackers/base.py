@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Hashable, Sequence
+from collections.abc import Hashable, Mapping, Sequence
 from copy import deepcopy
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Union
@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Union
 import numpy as np
 
 from stagetrack.durations import FittedTask
-from stagetrack.errors import DataError, NotFittedError
+from stagetrack.errors import DataError, NotFittedError, Range
 from stagetrack.observations import check_observations
 from stagetrack.trial import Trial
 
@@ -80,6 +80,11 @@ class Tracker(ABC):
     online: ClassVar[bool] = True
     #: Attributes that make up the per-trial state, restored by :meth:`set_state` (``step_`` always is).
     state_fields: ClassVar[tuple[str, ...]] = ()
+    #: What each numeric constructor parameter must satisfy; checked by the constructor and by
+    #: :func:`~stagetrack.trackers.check_params` before a run starts.
+    param_ranges: ClassVar[Mapping[str, Range]] = {}
+    #: State fields that cannot be negative (probabilities, times): :meth:`set_state` refuses a negative value.
+    nonnegative_fields: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, fitted: FittedTask) -> None:
         self.fitted = fitted
@@ -132,8 +137,10 @@ class Tracker(ABC):
     def update(self, observation: Observation) -> int:
         """Take the next frame's observation, set ``step_`` and return the current step index.
 
-        A hard observation must be an action index of the task, a soft one a finite vector of
-        ``n_actions`` values (an array, list or tuple); anything else raises a :class:`DataError`.
+        A hard observation must be an action index of the task, a soft one a vector of
+        ``n_actions`` values without NaN (an array, list or tuple); anything else raises a
+        :class:`DataError`. Trackers that weigh every value also refuse what would mislead them
+        (infinities; for ``hsmm``, negative values); the rule trackers read only the top action.
         """
 
     def estimate(self) -> Estimate:
@@ -179,6 +186,8 @@ class Tracker(ABC):
         if not isinstance(step, (int, np.integer)) or isinstance(step, bool) or not 0 <= step < self.task.n_steps:
             raise DataError(f"{self.name}: state's step_ is {step!r}, expected an int 0..{self.task.n_steps - 1}")
         values = {f: self._restored(f, getattr(self, f, None), state[f]) for f in fields}
+        for f in fields:
+            self._check_numbers(f, values[f])
         previous = {f: getattr(self, f, None) for f in fields}
         try:
             for f, value in values.items():
@@ -214,6 +223,21 @@ class Tracker(ABC):
         if not isinstance(value, accepted) or (kind is not bool and isinstance(value, (bool, np.bool_))):
             raise DataError(f"{self.name}: state's {field} is {value!r}, expected a {kind.__name__}")
         return kind(value)
+
+    def _check_numbers(self, field: str, value: Any) -> None:
+        """A DataError if a restored field's numbers hold a NaN or an infinity, or are negative where they cannot be.
+
+        A damaged snapshot would otherwise be taken, and every later frame refused for what looks
+        like a fault of the observation.
+        """
+        try:
+            numbers = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            return  # not numbers (or ragged): the field's own restore has checked it
+        if not np.isfinite(numbers).all():
+            raise DataError(f"{self.name}: state's {field} holds NaN or infinite values")
+        if field in self.nonnegative_fields and (numbers < 0).any():
+            raise DataError(f"{self.name}: state's {field} holds negative values")
 
     def _observation(self, observation: Observation, nan_check: bool = True) -> int | np.ndarray:
         """The observation as an ``int`` action index or a float vector of the task's size, checked.

@@ -87,6 +87,7 @@ class Baseline(_RuleTracker):
 
     name = "baseline"
     state_fields = ("time_left_", "last_action_", "run_length_")
+    nonnegative_fields = ("time_left_",)
 
     def __init__(self, fitted: FittedTask) -> None:
         super().__init__(fitted)
@@ -127,11 +128,13 @@ class BaselineProb(_RuleTracker):
     """
 
     name = "baseline-prob"
+    param_ranges = {"threshold": PROBABILITY}
     state_fields = ("time_in_step_", "started_", "last_action_", "run_length_")
+    nonnegative_fields = ("time_in_step_",)
 
     def __init__(self, fitted: FittedTask, threshold: float = 0.9) -> None:
         super().__init__(fitted)
-        check_ranges(self.name, {"threshold": threshold}, {"threshold": PROBABILITY})
+        check_ranges(self.name, {"threshold": threshold}, self.param_ranges)
         self.threshold = threshold
         self._completion_time = completion_times(fitted, threshold).tolist()
         self.reset()

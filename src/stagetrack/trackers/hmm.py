@@ -96,6 +96,7 @@ class HMMFilter(_FixedHMM):
 
     name = "hmm"
     state_fields = ("posterior_", "n_frames_")
+    nonnegative_fields = ("posterior_",)
 
     @classmethod
     def input_key(cls, source: InputSource | None) -> Hashable | None:
@@ -137,8 +138,8 @@ class HMMFilter(_FixedHMM):
         total = joint.sum()
         if not total > 0.0:
             raise DataError(
-                f"{self.name}: soft observation holds NaN or negative values, or no probability mass over the task's "
-                f"actions: {np.asarray(observation).tolist()}"
+                f"{self.name}: soft observation holds NaN, infinite or negative values, or no mass over the task's "
+                f"actions, so no step has a probability: {np.asarray(observation).tolist()}"
             )
         self.posterior_ = joint / total
         self.n_frames_ += 1

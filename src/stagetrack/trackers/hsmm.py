@@ -119,7 +119,9 @@ class HSMM(Tracker):
     """
 
     name = "hsmm"
+    param_ranges = _RANGES
     state_fields = ("posterior_", "previous_", "n_frames_", "confidence_", "window_posteriors_", "window_likelihoods_")
+    nonnegative_fields = ("posterior_", "confidence_", "window_posteriors_", "window_likelihoods_")
 
     def __init__(
         self,
@@ -146,7 +148,7 @@ class HSMM(Tracker):
         check_ranges("hsmm", {
             "lag_s": lag_s, "top_weight": top_weight, "temper": temper, "overtime": overtime,
             "skip_shrinkage": skip_shrinkage, "short_step_bias": short_step_bias,
-        }, _RANGES)
+        }, self.param_ranges)
         self.durations, self.evidence, self.skips, self.top1 = durations, evidence, bool(skips), bool(top1)
         self.emissions = emissions
         self.lag_s, self.temper, self.overtime = float(lag_s), float(temper), float(overtime)

@@ -14,7 +14,7 @@ import inspect
 import json
 import os
 from abc import abstractmethod
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -23,7 +23,7 @@ import torch
 
 import stagetrack
 from stagetrack.durations import FittedTask
-from stagetrack.errors import COUNT, COUNT_OR_ZERO, FRACTION, POSITIVE, DataError, check_ranges
+from stagetrack.errors import COUNT, COUNT_OR_ZERO, FRACTION, POSITIVE, DataError, Range, check_ranges
 from stagetrack.nn.networks import FrameRunner, RecurrentNet, state_from_lists, state_to_lists
 from stagetrack.nn.store import code_digest, sidecar_path
 from stagetrack.nn.sequences import carried_batches
@@ -52,6 +52,7 @@ class NeuralTracker(Tracker):
     """
 
     state_fields: ClassVar[tuple[str, ...]] = ("lstm_state",)
+    param_ranges: ClassVar[Mapping[str, Range]] = {"hidden": COUNT, "layers": COUNT, "fc": COUNT, "random_state": COUNT_OR_ZERO}
     #: Parameters that change how a trained network is run but not the training.
     inference_params: ClassVar[tuple[str, ...]] = ()
     #: Modules besides those of the tracker's own classes whose code its training runs; their digest
@@ -72,7 +73,7 @@ class NeuralTracker(Tracker):
         self.layers = layers
         self.fc = fc
         self.random_state = random_state
-        check_ranges(self.name, vars(self), {"hidden": COUNT, "layers": COUNT, "fc": COUNT})
+        check_ranges(self.name, vars(self), self.param_ranges)
         # One step's network inputs, filled in place through a numpy view: no conversion per frame.
         self._x = torch.zeros(self.n_streams, self.n_inputs)
         self._x_view = self._x.numpy()
@@ -339,6 +340,10 @@ class WindowedTracker(NeuralTracker):
     """
 
     state_fields: ClassVar[tuple[str, ...]] = ("lstm_state", "window")
+    param_ranges: ClassVar[Mapping[str, Range]] = {
+        **NeuralTracker.param_ranges, "window_s": POSITIVE, "stride_s": POSITIVE, "noise": FRACTION, "epochs": COUNT,
+        "min_steps": COUNT_OR_ZERO, "batch_size": COUNT, "lr": POSITIVE,
+    }
     inference_params: ClassVar[tuple[str, ...]] = ("inference",)
     #: The training loss of the network's outputs.
     loss: ClassVar[Loss]
@@ -378,10 +383,7 @@ class WindowedTracker(NeuralTracker):
         self.batch_size = batch_size
         self.lr = lr
         self.inference = inference
-        check_ranges(self.name, vars(self), {
-            "window_s": POSITIVE, "stride_s": POSITIVE, "noise": FRACTION, "epochs": COUNT,
-            "min_steps": COUNT_OR_ZERO, "batch_size": COUNT, "lr": POSITIVE,
-        })
+        check_ranges(self.name, vars(self), self.param_ranges)
 
     @abstractmethod
     def _epoch_series(self, trials: list[Trial], rng: np.random.Generator) -> list[Series]:

@@ -39,6 +39,7 @@ RESTART_SEED_STEP = 7919
 
 
 _RANGES = {
+    **PerTaskNetwork.param_ranges,
     "rate_hz": POSITIVE, "noise_max": FRACTION, "recognizer_share": FRACTION, "max_epochs": COUNT, "batch_size": COUNT,
     "lr": POSITIVE, "eval_every": COUNT, "sampled_trials": COUNT_OR_ZERO, "restarts": COUNT,
     "early_confidence": Range(lambda v: v is None or PROBABILITY.holds(v), "null or a number in (0, 1]"),
@@ -85,6 +86,7 @@ class TrialLSTM(PerTaskNetwork):
 
     name = "trial-lstm"
     state_fields: ClassVar[tuple[str, ...]] = ("lstm_state", "block_sum", "block_count", "block_step")
+    param_ranges = _RANGES
     inference_params: ClassVar[tuple[str, ...]] = ("early_confidence",)
     training_modules = (*PerTaskNetwork.training_modules, "stagetrack.datasets.synthetic", "stagetrack.trackers.evidence")
 
@@ -117,7 +119,7 @@ class TrialLSTM(PerTaskNetwork):
         self.sampled_trials = sampled_trials
         self.restarts = restarts
         self.early_confidence = early_confidence
-        check_ranges(self.name, vars(self), _RANGES)
+        check_ranges(self.name, vars(self), self.param_ranges)
         self.block = block_frames(fitted.task.fps, rate_hz)
 
     @classmethod
