@@ -153,11 +153,17 @@ def test_viterbi_is_offline_only():
 
 
 @pytest.mark.parametrize(
-    "params",
-    [{"p_stay": 0.8}, {"p_stay": 1.2, "p_next": -0.2, "p_skip": 0.0}, {"p_match": 1.0}, {"p_match": 0.0}],
+    ("params", "message"),
+    [
+        ({"p_stay": 0.8}, r"p_stay, p_next, p_skip must sum to 1, got 0.8, 0.225, 0.075"),
+        ({"p_stay": 1.2, "p_next": -0.2, "p_skip": 0.0}, r"parameter 'p_stay' must be a number in \[0, 1\], got 1.2"),
+        ({"p_match": 1.0}, r"parameter 'p_match' must be a number in \(0, 1\), got 1.0"),
+        ({"p_match": 0.0}, r"parameter 'p_match' must be a number in \(0, 1\), got 0.0"),
+        ({"p_match": "abc"}, r"parameter 'p_match' must be a number in \(0, 1\), got 'abc'"),
+    ],
 )
-def test_invalid_probabilities_are_rejected(params):
-    with pytest.raises(DataError, match="p_"):
+def test_invalid_probabilities_are_rejected(params, message):
+    with pytest.raises(DataError, match=message):
         HMMFilter(FITTED, **params)
 
 

@@ -416,6 +416,7 @@ def test_skip_rates_are_counted_then_shrunk_towards_zero():
         ("hsmm", {"emissions": "per-trial"}, "'emissions' must be one of 'per-action', 'per-step'"),
         ("hsmm", {"skips": "yes"}, "'skips' must be true or false"),
         ("hsmm", {"lag_s": -1}, "'lag_s' must be a number of seconds >= 0"),
+        ("hsmm", {"lag_s": 10**400}, "'lag_s' must be a number of seconds >= 0"),  # beyond a float: no OverflowError
         ("hsmm", {"temper": 0}, "'temper' must be a number in \\(0, 1\\]"),
         ("hsmm", {"top_weight": 2}, "'top_weight' must be a number in \\[0, 1\\], got 2"),
         ("hsmm", {"overtime": 1.5}, "'overtime' must be a number in \\[0, 1\\)"),
@@ -434,6 +435,8 @@ def test_bad_parameters_give_one_clear_line(method, params, message):
 def test_an_unfitted_tracker_says_so():
     with pytest.raises(DataError, match="not fitted yet"):
         make_tracker("hsmm", FITTED).update(0)
+    with pytest.raises(DataError, match="not fitted yet"):
+        make_tracker("hsmm", FITTED).estimate()
     with pytest.raises(DataError, match="no training trials of task 'tiny'"):
         make_tracker("hsmm", FITTED).fit([])
 

@@ -97,3 +97,12 @@ def test_a_listen_port_in_use_is_one_line_without_zenoh_s_source_paths(command, 
         message = fails(*command, "--fitted", fitted, "--no-scouting", "--listen", f"tcp/127.0.0.1:{port}")
     assert message.startswith("error: cannot open a Zenoh session: ") and "Address already in use" in message
     assert ".rs:" not in message and ".cargo" not in message
+
+
+def test_a_dashboard_address_may_be_an_ipv6_host_in_brackets():
+    from stagetrack.live.config import host_port
+
+    assert host_port("[::1]:8000") == ("::1", 8000)
+    assert host_port("127.0.0.1:0") == ("127.0.0.1", 0)
+    with pytest.raises(ValueError, match="port must be 0..65535"):
+        host_port("[::1]:70000")

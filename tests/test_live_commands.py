@@ -68,6 +68,7 @@ def test_replay_serve_listens_where_told_so_that_state_reaches_it():
 
 @pytest.mark.parametrize("args, message", [
     (("--listen", "tcp/127.0.0.1:0"), "--listen: with --serve, give a port other than 0"),
+    (("--listen", "tcp/127.0.0.1:00"), "--listen: with --serve, give a port other than 0"),
     (("--mode", "client"), "--mode client: with --serve the service must listen"),
     (("--model", "task-lstm.pt"), "--model: a synthetic trial has no data to fit step durations on; give --fitted too"),
 ])

@@ -229,7 +229,7 @@ def test_crossval_outputs_feed_bench_har(tmp_path):
 @pytest.mark.parametrize("name, value", [
     ("window_s", 0), ("width", 0), ("lr", 0.0), ("dropout", 1.0), ("momentum", -0.1), ("weight_decay", -1e-4),
     ("lr_steps", (0.5, 1.0)), ("epochs", 0), ("batch_size", 0), ("patience", 0), ("scale", 1.0), ("speed", -0.2),
-    ("min_confidence", 1.5), ("random_state", -1),
+    ("min_confidence", 1.5), ("random_state", -1), ("lr_steps", 0.5), ("lr_steps", None),
 ])
 def test_a_parameter_out_of_range_is_one_line_naming_it(name, value):
     with pytest.raises(DataError, match=f"parameter '{name}' must be .*, got "):

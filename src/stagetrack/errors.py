@@ -15,10 +15,6 @@ class DataError(ValueError):
     """Input that stagetrack cannot use; the message says where and why."""
 
 
-class NotFittedError(DataError, AttributeError):
-    """A tracker used before it was fitted (or loaded); an AttributeError too, so ``hasattr`` still works."""
-
-
 class Range(NamedTuple):
     """What a parameter's value must satisfy, and the words that say so in an error."""
 
@@ -28,7 +24,10 @@ class Range(NamedTuple):
 
 def _number(value: Any) -> bool:
     """A finite real number (numpy's too), not a bool."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+    try:
+        return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+    except OverflowError:  # an int too large for a float
+        return False
 
 
 def _integer(value: Any) -> bool:

@@ -19,7 +19,7 @@ from pydantic import BaseModel, ValidationError
 
 from stagetrack.cli.common import csv_list, note, reports_data_errors
 from stagetrack.errors import DataError
-from stagetrack.live.config import ServeConfig, TrackerSpec, ZenohSettings
+from stagetrack.live.config import ServeConfig, TrackerSpec, ZenohSettings, endpoint_port
 from stagetrack.live.replay import DEFAULT_RECOGNIZER, SYNTHETIC_NOISE
 from stagetrack.live.schema import STATION_PATTERN, state_key, station_of
 
@@ -160,7 +160,7 @@ def serve(
     from stagetrack.live.service import Service
 
     _logging(verbose)
-    if config is None and stations is None:
+    if config is None and not csv_list(stations):
         raise DataError("give --stations NAMES (comma-separated) or --config FILE (a plant file with its stations)")
     settings = load_serve_config(
         config,
@@ -269,7 +269,7 @@ def _own_service_network(network: dict) -> dict:
     # The replay and `stagetrack state` connect to the service, so it must listen on a port known in advance.
     if network["mode"] == "client":
         raise DataError("--mode client: with --serve the service must listen; give peer or router")
-    if any(re.search(r":0(?=$|[?#])", endpoint) for endpoint in listen):
+    if any(endpoint_port(endpoint) == 0 for endpoint in listen):
         raise DataError(f"--listen: with --serve, give a port other than 0, to connect to (got {','.join(listen)!r})")
     return {k: v for k, v in network.items() if v is not None} | {"listen": listen, "scouting": bool(network["scouting"])}
 

@@ -44,8 +44,9 @@ ENDPOINT_FORM = "PROTOCOL/ADDRESS, e.g. tcp/127.0.0.1:7447"
 
 
 def host_port(address: str, form: str = "HOST:PORT, e.g. 127.0.0.1:8000") -> tuple[str, int]:
-    """The host and port of ``HOST:PORT`` (port 0: any free one); a ValueError saying what ``form`` was expected."""
+    """The host and port of ``HOST:PORT`` (port 0: any free one; an IPv6 host in brackets); a ValueError saying what ``form`` was expected."""
     host, _, port = address.rpartition(":")
+    host = host.removeprefix("[").removesuffix("]") if host.startswith("[") else host
     if not host or not port.isdigit():
         raise ValueError(f"expected {form}")
     if int(port) > 65535:
@@ -55,13 +56,17 @@ def host_port(address: str, form: str = "HOST:PORT, e.g. 127.0.0.1:8000") -> tup
 
 def check_endpoint(endpoint: str) -> str:
     """The endpoint, if it has Zenoh's form ``PROTOCOL/ADDRESS`` (and a port 0..65535 where the address is HOST:PORT)."""
+    endpoint_port(endpoint)
+    return endpoint
+
+
+def endpoint_port(endpoint: str) -> int | None:
+    """The port of a Zenoh endpoint whose address is HOST:PORT (None for other protocols); a ValueError if malformed."""
     protocol, _, address = endpoint.partition("/")
     address = re.split(r"[?#]", address)[0]
     if not re.fullmatch(r"[a-z][a-z0-9-]*", protocol) or not address:
         raise ValueError(f"expected {ENDPOINT_FORM}")
-    if protocol in IP_PROTOCOLS:
-        host_port(address, ENDPOINT_FORM)
-    return endpoint
+    return host_port(address, ENDPOINT_FORM)[1] if protocol in IP_PROTOCOLS else None
 
 
 def zenoh_problem(error: Exception) -> str:

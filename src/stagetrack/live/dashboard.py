@@ -132,7 +132,8 @@ class DashboardServer:
     @property
     def url(self) -> str:
         """The page's address once started, with the port actually bound (the one chosen for port 0)."""
-        return f"http://{self._host}:{self._socket.getsockname()[1]}/"
+        host = f"[{self._host}]" if ":" in self._host else self._host  # an IPv6 address goes in brackets in a URL
+        return f"http://{host}:{self._socket.getsockname()[1]}/"
 
     def close(self) -> None:
         """End the event streams and stop the server."""

@@ -59,11 +59,11 @@ TRAINING_MODULES = (
 )
 
 
-# What each numeric parameter must satisfy.
 _RANGES = {
     "window_s": POSITIVE, "fps": POSITIVE, "stride_s": POSITIVE, "width": POSITIVE, "lr": POSITIVE,
     "dropout": BELOW_ONE, "momentum": BELOW_ONE, "weight_decay": NON_NEGATIVE,
-    "lr_steps": Range(lambda v: all(POSITIVE.holds(f) and f < 1 for f in v), "fractions of the epochs, each in (0, 1)"),
+    "lr_steps": Range(lambda v: isinstance(v, (list, tuple)) and all(POSITIVE.holds(f) and f < 1 for f in v),
+                      "a list of fractions of the epochs, each in (0, 1)"),
     "epochs": COUNT, "batch_size": COUNT, "patience": COUNT,
     "rotation_deg": NON_NEGATIVE, "scale": BELOW_ONE, "shift": NON_NEGATIVE, "speed": BELOW_ONE,
     "random_state": COUNT_OR_ZERO,
@@ -125,7 +125,7 @@ class SkeletonRecognizer:
         self.lr = lr
         self.momentum = momentum
         self.weight_decay = weight_decay
-        self.lr_steps = tuple(lr_steps)
+        self.lr_steps = tuple(lr_steps) if isinstance(lr_steps, (list, tuple)) else lr_steps
         self.epochs = epochs
         self.batch_size = batch_size
         self.stride_s = stride_s

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Union
 import numpy as np
 
 from stagetrack.durations import FittedTask
-from stagetrack.errors import DataError, NotFittedError, Range
+from stagetrack.errors import DataError, Range
 from stagetrack.observations import check_observations
 from stagetrack.trial import Trial
 
@@ -93,19 +93,6 @@ class Tracker(ABC):
         self._n_actions = fitted.task.n_actions
         self._soft_shape = (fitted.task.n_actions,)
         self.step_ = 0
-
-    def __getattr__(self, name: str) -> Any:
-        """Reached only for an attribute that is not set: a one-line NotFittedError instead of Python's bare one.
-
-        Learned and per-trial attributes are set by fitting (or loading) and by ``reset``, so a
-        missing one almost always means the tracker is used before that.
-        """
-        if name.startswith("__"):
-            raise AttributeError(name)
-        raise NotFittedError(
-            f"{getattr(type(self), 'name', type(self).__name__)}: {name!r} is not set yet: "
-            "fit() (or load()) the tracker before reset(), update() or get_state()"
-        )
 
     @classmethod
     def input_key(cls, source: InputSource) -> Hashable | None:
@@ -230,10 +217,12 @@ class Tracker(ABC):
         A damaged snapshot would otherwise be taken, and every later frame refused for what looks
         like a fault of the observation.
         """
+        if value is None:
+            return  # a field that is not set yet (an unfitted tracker's)
         try:
             numbers = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            return  # not numbers (or ragged): the field's own restore has checked it
+        except (TypeError, ValueError, OverflowError):
+            return  # not numbers, ragged, or an int beyond a float: the field's own restore has checked it
         if not np.isfinite(numbers).all():
             raise DataError(f"{self.name}: state's {field} holds NaN or infinite values")
         if field in self.nonnegative_fields and (numbers < 0).any():

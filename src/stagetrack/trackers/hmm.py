@@ -18,7 +18,7 @@ import numpy as np
 from hmmlearn.hmm import CategoricalHMM
 
 from stagetrack.durations import FittedTask
-from stagetrack.errors import DataError
+from stagetrack.errors import FRACTION, DataError, Range, check_ranges
 from stagetrack.observations import check_observations
 from stagetrack.task import Task
 from stagetrack.trackers.base import Estimate, Estimates, Observation, Tracker
@@ -59,6 +59,9 @@ def left_to_right_hmm(task: Task, p_stay: float, p_next: float, p_skip: float, p
 class _FixedHMM(Tracker):
     """A tracker around the paper's fixed HMM (``model_``), built from the constructor parameters."""
 
+    param_ranges = {"p_stay": FRACTION, "p_next": FRACTION, "p_skip": FRACTION,
+                    "p_match": Range(lambda v: FRACTION.holds(v) and 0 < v < 1, "a number in (0, 1)")}
+
     def __init__(
         self,
         fitted: FittedTask,
@@ -68,14 +71,9 @@ class _FixedHMM(Tracker):
         p_match: float = 0.7,
     ) -> None:
         super().__init__(fitted)
-        jumps = (p_stay, p_next, p_skip)
-        if min(jumps) < 0.0 or not np.isclose(sum(jumps), 1.0):
-            raise DataError(
-                f"{self.name}: parameters p_stay, p_next, p_skip must be non-negative and sum to 1, "
-                f"got {p_stay}, {p_next}, {p_skip}"
-            )
-        if not 0.0 < p_match < 1.0:
-            raise DataError(f"{self.name}: parameter 'p_match' must lie strictly between 0 and 1, got {p_match}")
+        check_ranges(self.name, {"p_stay": p_stay, "p_next": p_next, "p_skip": p_skip, "p_match": p_match}, self.param_ranges)
+        if not np.isclose(p_stay + p_next + p_skip, 1.0):
+            raise DataError(f"{self.name}: parameters p_stay, p_next, p_skip must sum to 1, got {p_stay}, {p_next}, {p_skip}")
         self.p_stay, self.p_next, self.p_skip, self.p_match = p_stay, p_next, p_skip, p_match
         self.model_ = left_to_right_hmm(self.task, p_stay, p_next, p_skip, p_match)
         self.reset()
@@ -96,7 +94,6 @@ class HMMFilter(_FixedHMM):
 
     name = "hmm"
     state_fields = ("posterior_", "n_frames_")
-    nonnegative_fields = ("posterior_",)
 
     @classmethod
     def input_key(cls, source: InputSource | None) -> Hashable | None:
