@@ -18,7 +18,7 @@ zenoh = pytest.importorskip("zenoh", reason="the live extra (eclipse-zenoh) is n
 
 from stagetrack.cli.live import free_port  # noqa: E402
 from stagetrack.live.config import ZenohSettings  # noqa: E402
-from stagetrack.live.schema import StateMessage, alive_key, parse_state, state_key  # noqa: E402
+from stagetrack.live.schema import StateMessage, alive_key, obs_key, parse_state, state_key  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -70,6 +70,14 @@ def wait_alive(session, station: str, timeout_s: float = 15.0) -> None:
     """Wait until a service holds the station's liveliness token."""
     wait_until(lambda: any(r.ok is not None for r in session.liveliness().get(alive_key(station), timeout=0.5)),
                timeout_s, f"station {station} to be alive")
+
+
+def observation_publisher(session, station: str, **options):
+    """A publisher of the station's observations, once the station is alive and the service's subscriber matches it."""
+    wait_alive(session, station)
+    publisher = session.declare_publisher(obs_key(station), **options)
+    wait_until(lambda: publisher.matching_status.matching, what="the service's subscriber")
+    return publisher
 
 
 class StateLog:

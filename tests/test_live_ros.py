@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from livetools import client, endpoint, network, wait_alive, wait_until, zenoh
+from livetools import client, endpoint, network, observation_publisher, wait_until, zenoh
 from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
 from stagetrack.durations import fit_durations
 from stagetrack.live.config import ServeConfig
@@ -44,9 +44,7 @@ def test_a_late_ros_subscriber_gets_the_latest_state(private_ros_domain):
     with Service(config, {s: make_tracker("baseline", fitted) for s in ("cell_1", "cell_2")}) as service, client(where) as session:
         published = []
         service.listeners.append(published.append)
-        wait_alive(session, "cell_1")
-        publisher = session.declare_publisher("stagetrack/cell_1/obs", congestion_control=zenoh.CongestionControl.BLOCK)
-        wait_until(lambda: publisher.matching_status.matching, what="the service's subscriber")
+        publisher = observation_publisher(session, "cell_1", congestion_control=zenoh.CongestionControl.BLOCK)
         for frame, action in enumerate(trials[0].ideal_actions[:400]):
             publisher.put(json.dumps({"timestamp": time.time(), "frame": frame, "action": ids[action]}))
         wait_until(lambda: service.stats()["stations"]["cell_1"].get("processed") == 400, what="every frame")

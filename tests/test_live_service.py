@@ -6,7 +6,9 @@ import time
 import numpy as np
 import pytest
 
-from livetools import StateLog, client, endpoint, network, steps_per_frame, wait_alive, wait_for_states, wait_until, zenoh
+from livetools import (
+    StateLog, client, endpoint, network, observation_publisher, steps_per_frame, wait_alive, wait_for_states, wait_until, zenoh,
+)
 from stagetrack.datasets import open_data
 from stagetrack.datasets.synthetic import builtin_profiles, synthetic_trials
 from stagetrack.durations import fit_durations
@@ -118,9 +120,7 @@ def test_silent_station_is_reported_stale_and_fresh_again(synthetic_side_table):
     service, where = serve(["s1"], {"s1": make_tracker("baseline", fitted)}, stale_after_s=0.3, rate_hz=20)
     with service, client(where) as session:
         log = StateLog(session)
-        wait_alive(session, "s1")
-        publisher = session.declare_publisher("stagetrack/s1/obs")
-        wait_until(lambda: publisher.matching_status.matching, what="the service's subscriber")
+        publisher = observation_publisher(session, "s1")
         publisher.put(json.dumps({"timestamp": time.time(), "frame": 0, "action": 0}))
         wait_until(lambda: log.has("s1", 0, "change"), what="the first state")
         wait_until(lambda: log.of("s1", "stale"), what="a stale state")
@@ -139,9 +139,7 @@ def test_only_a_station_whose_input_stopped_is_warned_about(synthetic_side_table
                            stale_after_s=0.3, rate_hz=20)
     with service, client(where) as session:
         log = StateLog(session)
-        wait_alive(session, "fed")
-        publisher = session.declare_publisher("stagetrack/fed/obs")
-        wait_until(lambda: publisher.matching_status.matching, what="the service's subscriber")
+        publisher = observation_publisher(session, "fed")
         publisher.put(json.dumps({"timestamp": time.time(), "frame": 0, "action": 0}))
         wait_until(lambda: log.of("fed", "stale"), what="the fed station stale")
         # Waiting is still no input: its state says stale (as the dashboard shows it), without a warning.
@@ -158,8 +156,7 @@ def test_shutdown_publishes_the_final_state_of_every_station(side_tables):
         service.start()
         log = StateLog(session)
         wait_alive(session, "s2")
-        publisher = session.declare_publisher("stagetrack/s1/obs", congestion_control=zenoh.CongestionControl.BLOCK)
-        wait_until(lambda: publisher.matching_status.matching, what="the service's subscriber")
+        publisher = observation_publisher(session, "s1", congestion_control=zenoh.CongestionControl.BLOCK)
         for frame in range(200):
             publisher.put(json.dumps({"timestamp": time.time(), "frame": frame, "action": 0}))
         wait_until(lambda: service.stats()["stations"]["s1"].get("processed") == 200, what="every frame")

@@ -81,8 +81,8 @@ class BenchConfig(BaseModel):
     @classmethod
     def _existing_folder(cls, path: Path | None) -> Path | None:
         # Checked here, not when the data is read, so that the error names the file and field.
-        if path is not None and not path.is_dir():
-            raise ValueError(f"folder {path} does not exist" if not path.exists() else f"{path} is not a folder")
+        if path is not None and (problem := folder_problem(path)):
+            raise ValueError(problem)
         return path
 
     @field_validator("methods")
@@ -162,6 +162,13 @@ def load_config(path: Path | None, **overrides: Any) -> BenchConfig:
         return BenchConfig.model_validate(raw)
     except ValidationError as error:
         raise DataError("; ".join(_problem(e, path, given) for e in error.errors())) from error
+
+
+def folder_problem(path: Path) -> str | None:
+    """Why ``path`` is not a folder to read data from (it does not exist, or is a file); None if it is one."""
+    if path.is_dir():
+        return None
+    return f"folder {path} does not exist" if not path.exists() else f"{path} is not a folder"
 
 
 def _problem(error: dict[str, Any], path: Path | None, given: dict[str, Any]) -> str:

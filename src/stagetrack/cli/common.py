@@ -16,7 +16,7 @@ from rich.text import Text
 from typer._click.exceptions import BadParameter, NoArgsIsHelpError, UsageError
 from typer.core import TyperGroup
 
-from stagetrack.config import BenchConfig, default_jobs
+from stagetrack.config import BenchConfig, default_jobs, folder_problem
 from stagetrack.errors import DataError
 from stagetrack.splits import SplitKind
 from stagetrack.trackers import TRACKERS
@@ -35,8 +35,8 @@ def config_default(field: str) -> str:
 
 def existing_folder(path: Optional[Path]) -> Optional[Path]:
     """Typer callback: the path, if it is an existing folder (None passes)."""
-    if path is not None and not path.is_dir():
-        raise BadParameter(f"folder {path} does not exist" if not path.exists() else f"{path} is not a folder")
+    if path is not None and (problem := folder_problem(path)):
+        raise BadParameter(problem)
     return path
 
 

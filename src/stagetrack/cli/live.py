@@ -109,7 +109,9 @@ VerboseOption = Annotated[bool, typer.Option("--verbose", "-v", help="log every 
 
 
 def _zenoh(connect: Optional[str], listen: Optional[str], mode: Optional[str], scouting: Optional[bool]) -> dict:
-    return {"connect": csv_list(connect), "listen": csv_list(listen), "mode": mode, "scouting": scouting}
+    """The Zenoh settings given as flags; those not given are left out."""
+    given = {"connect": csv_list(connect), "listen": csv_list(listen), "mode": mode, "scouting": scouting}
+    return {k: v for k, v in given.items() if v is not None}
 
 
 def _tracker(method, task, fitted, model, train_data, exclude=None) -> dict:
@@ -249,8 +251,7 @@ def replay(
             if service.dashboard_url:
                 note(f"dashboard: {service.dashboard_url}", markup=False)
             network = {"connect": served["listen"][:1], "scouting": False, "mode": "peer"}
-        settings = ZenohSettings.model_validate({k: v for k, v in network.items() if v is not None})
-        with settings.open() as session:
+        with ZenohSettings.model_validate(network).open() as session:
             note(f"replaying {recording.trial.name} ({recording.source}, {len(recording.observations)} frames "
                  f"{_pace(recording.trial.fps, speed)}) to station {station}", markup=False)
             subscriber = session.declare_subscriber(state_key(station), _print_state)
@@ -265,13 +266,13 @@ def _own_service_network(network: dict) -> dict:
 
     Scouting stays off unless asked for, so that a demo meets no other service by chance.
     """
-    listen = network["listen"] or [f"tcp/127.0.0.1:{free_port()}"]
+    listen = network.get("listen") or [f"tcp/127.0.0.1:{free_port()}"]
     # The replay and `stagetrack state` connect to the service, so it must listen on a port known in advance.
-    if network["mode"] == "client":
+    if network.get("mode") == "client":
         raise DataError("--mode client: with --serve the service must listen; give peer or router")
     if any(endpoint_port(endpoint) == 0 for endpoint in listen):
         raise DataError(f"--listen: with --serve, give a port other than 0, to connect to (got {','.join(listen)!r})")
-    return {k: v for k, v in network.items() if v is not None} | {"listen": listen, "scouting": bool(network["scouting"])}
+    return network | {"listen": listen, "scouting": bool(network.get("scouting"))}
 
 
 def _pace(fps: float, speed: float) -> str:
@@ -342,7 +343,7 @@ def state(
     from stagetrack.live.schema import parse_state
     from stagetrack.live.service import stats_key
 
-    network = {k: v for k, v in _zenoh(connect, None, mode, scouting).items() if v is not None}
+    network = _zenoh(connect, None, mode, scouting)
     wanted = None if stats else csv_list(stations) or None
     keys = [stats_key("*")] if stats else [state_key(s) for s in wanted or ["*"]]
     answered = set()

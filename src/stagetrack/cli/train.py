@@ -82,12 +82,12 @@ def _check_tasks(names: Optional[list[str]], synthetic: bool, flag: str) -> None
     """A DataError naming ``flag`` for a task name the trials cannot be of (built-in tasks; synthetic: their profiles)."""
     if not names:
         return
-    from stagetrack.datasets.synthetic import SYNTHETIC_PREFIX, builtin_profiles
+    from stagetrack.datasets.synthetic import builtin_profiles
     from stagetrack.task import builtin_task_names
 
     known = list(builtin_profiles()) if synthetic else builtin_task_names()
     # The synthetic trials of a task are also asked for by their own name (synthetic_<task>).
-    unknown = [n for n in names if (n.removeprefix(SYNTHETIC_PREFIX) if synthetic else n) not in known]
+    unknown = [n for n in names if (_real_name(n) if synthetic else n) not in known]
     if unknown:
         what = "task" if len(unknown) == 1 else "tasks"
         raise DataError(f"{flag}: unknown {what} {', '.join(map(repr, unknown))}; expected one of {', '.join(known)}")

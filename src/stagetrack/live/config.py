@@ -54,12 +54,6 @@ def host_port(address: str, form: str = "HOST:PORT, e.g. 127.0.0.1:8000") -> tup
     return host, int(port)
 
 
-def check_endpoint(endpoint: str) -> str:
-    """The endpoint, if it has Zenoh's form ``PROTOCOL/ADDRESS`` (and a port 0..65535 where the address is HOST:PORT)."""
-    endpoint_port(endpoint)
-    return endpoint
-
-
 def endpoint_port(endpoint: str) -> int | None:
     """The port of a Zenoh endpoint whose address is HOST:PORT (None for other protocols); a ValueError if malformed."""
     protocol, _, address = endpoint.partition("/")
@@ -137,7 +131,9 @@ class ZenohSettings(BaseModel):
     @field_validator("connect", "listen")
     @classmethod
     def _endpoints(cls, endpoints: list[str]) -> list[str]:
-        return [check_endpoint(e) for e in endpoints]
+        for endpoint in endpoints:
+            endpoint_port(endpoint)  # a ValueError if it is not PROTOCOL/ADDRESS with a port 0..65535
+        return endpoints
 
     def zenoh_config(self):
         """The :class:`zenoh.Config` these settings describe."""
