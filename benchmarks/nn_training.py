@@ -7,19 +7,18 @@
 
 Fits every method for every task on the training part of a seeded 70:10:20 split (``--data``: the
 real trials of a data folder; ``--synthetic``: the built-in synthetic default that ``stagetrack
-reproduce`` uses, 40 trials per task, labelled synthetic), as a noise benchmark does: the training
-trials of every task, the task's validation trials, simulated input; with ``--predictions NAME``
-(``--soft``: its probability vectors) as a recognizer run fits them instead, on that recognizer's
-outputs of the data folder (``trial-lstm`` then also draws its sampled trials; a task without the
-recognizer's outputs trains as in a noise run). Reports per network the
-training trials, epochs, optimiser steps, the epoch kept by early stopping and the seconds on one
-thread. ``action-lstm`` is one network for all tasks: trained once, then reused. Then times online
-inference per stream on the test trials (input: their ideal actions with 20 % noise), one frame at
-a time on one thread, in stream mode (and, for the paper's two networks, window mode). Test frame
-accuracy is shown as a sanity check, not as a result. Prints Markdown tables; ``--out DIR`` also
-writes each as a run folder (``results.csv`` and ``config.json``,
-:func:`stagetrack.run_folder.write_measurements`): ``DIR/training`` and ``DIR/inference``.
-"""
+reproduce`` uses, ``BenchConfig.synthetic_trials`` (15) per task, labelled synthetic), as a noise
+benchmark does: the training trials of every task, the task's validation trials, simulated input;
+with ``--predictions NAME`` (``--soft``: its probability vectors) as a recognizer run fits them
+instead, on that recognizer's outputs of the data folder (``trial-lstm`` then also draws its
+sampled trials; a task without the recognizer's outputs trains as in a noise run). Reports per
+network the training trials, epochs, optimiser steps, the epoch kept by early stopping and the
+seconds on one thread. ``action-lstm`` is one network for all tasks: trained once, then reused.
+Then times online inference per stream on the test trials (input: their ideal actions with 20 %
+noise), one frame at a time on one thread, in stream mode (and, for the paper's two networks,
+window mode). Test frame accuracy is shown as a sanity check, not as a result. Prints Markdown
+tables; ``--out DIR`` also writes each as a run folder (``results.csv`` and ``config.json``,
+:func:`stagetrack.run_folder.write_measurements`): ``DIR/training`` and ``DIR/inference``. """
 
 from __future__ import annotations
 
@@ -31,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from stagetrack.config import BenchConfig
 from stagetrack.datasets import open_data
 from stagetrack.datasets.synthetic import synthetic_dataset
 from stagetrack.durations import fit_durations
@@ -51,7 +51,7 @@ def main() -> None:
     """Train and time every method on every task, print the tables and, with ``--out``, write them."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
-    parser.add_argument("--synthetic", action="store_true", help="the synthetic default (40 trials per task)")
+    parser.add_argument("--synthetic", action="store_true", help="the synthetic default of stagetrack reproduce (15 trials per task)")
     parser.add_argument("--seed", type=int, default=0, help="split seed")
     parser.add_argument("--methods", default=",".join(METHODS))
     parser.add_argument("--predictions", metavar="NAME", help="train on this recognizer's outputs, as a recognizer run does")
@@ -66,12 +66,14 @@ def main() -> None:
     if args.soft and not args.predictions:
         parser.error("--soft says how to read a recognizer's outputs; give the recognizer with --predictions NAME")
     folder = None if args.synthetic else open_data(args.data)
-    trials = synthetic_dataset() if folder is None else folder.trials()
+    default = BenchConfig()
+    trials = (synthetic_dataset(default.synthetic_trials, default.synthetic_seed) if folder is None
+              else folder.trials())
     source = (folder.recognizer(args.predictions, trials, soft=args.soft) if args.predictions
               else SimulatedNoise(0.0, 0))
     splits = split_tasks(trials, "random", args.seed)
     command = script_command(__file__, sys.argv[1:])
-    data = "synthetic default (40 synthetic trials per task)" if args.synthetic else str(args.data)
+    data = f"synthetic default ({default.synthetic_trials} synthetic trials per task)" if args.synthetic else str(args.data)
     trained_on = training_input(args.predictions, args.soft)
     print(f"command: {command}")
     print(f"data: {data}")

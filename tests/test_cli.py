@@ -2,6 +2,7 @@
 
 import re
 from importlib import metadata
+from pathlib import Path
 
 import pytest
 import typer
@@ -281,3 +282,8 @@ def option_help(command: list[str]) -> dict[str, str]:
             helps[flag] += " " + body
     assert helps, result.output
     return {flag: re.sub(r"\s+", " ", text) for flag, text in helps.items()}
+
+
+@pytest.mark.parametrize(("predictions", "out"), [("stgcn", "runs/synthetic-har-stgcn"), ("predictions/ours/", "runs/synthetic-har-ours")])
+def test_a_recognizer_run_folder_is_named_by_the_recognizer_not_its_path(predictions, out):
+    assert BenchConfig(kind="har", predictions=predictions).out == Path(out)

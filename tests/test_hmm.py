@@ -220,3 +220,16 @@ def test_a_negative_soft_observation_is_named_as_such():
     vector[:2] = [-1.0, 2.0]
     with pytest.raises(DataError, match="negative"):
         tracker.update(vector)
+
+
+def test_an_infinite_soft_observation_is_refused_once_every_step_has_some_mass():
+    tracker = HMMFilter(FITTED)
+    uniform = np.full(TASK.n_actions, 1.0 / TASK.n_actions)
+    for _ in range(300):
+        tracker.update(uniform)
+    assert (tracker.posterior_ > 0).all()
+    vector = uniform.copy()
+    vector[0] = np.inf
+    with pytest.raises(DataError, match="infinite"):
+        tracker.update(vector)
+    assert tracker.update(uniform) in range(TASK.n_steps)

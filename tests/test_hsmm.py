@@ -437,6 +437,8 @@ def test_an_unfitted_tracker_says_so():
         make_tracker("hsmm", FITTED).update(0)
     with pytest.raises(DataError, match="not fitted yet"):
         make_tracker("hsmm", FITTED).estimate()
+    with pytest.raises(DataError, match="not fitted yet"):
+        make_tracker("hsmm", FITTED, lag_s=1.0).predict(np.zeros(5, dtype=int))
     with pytest.raises(DataError, match="no training trials of task 'tiny'"):
         make_tracker("hsmm", FITTED).fit([])
 

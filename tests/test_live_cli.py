@@ -37,6 +37,10 @@ def test_serve_reports_bad_configuration_in_one_line(tmp_path):
     plant.write_text("stations: [{name: s1}]\nrate_hz: -1\n")
     assert "rate_hz" in fails("serve", "--config", plant)
     assert "matches none of the stations" in fails("serve", "--stations", "s1", "--fitted", plant, "--select", "x$*")
+    for select in ("a/b", "x#", "$*", ""):
+        assert fails("serve", "--stations", "s1", "--select", select).startswith("error: --select must be '*', '**' or a station name")
+    plant.write_text("stations: [{name: s1}]\nselect: a$*$*\n")
+    assert "select: must be '*'" in fails("serve", "--config", plant)
 
 
 @pytest.mark.realdata

@@ -167,7 +167,7 @@ def test_loading_may_change_the_inference_mode_only(toy, tmp_path):
     path = tracker.save(tmp_path / "model.pt")
     window = tracker_class("task-lstm").load(path, fitted, inference="window")
     assert window.inference == "window" and window.get_params()["epochs"] == WINDOWED["epochs"]
-    with pytest.raises(DataError, match="only"):
+    with pytest.raises(DataError, match=r"\[.epochs.\] cannot be changed on loading a saved task-lstm: they are its fit.s \(loading can change: inference\)"):
         tracker_class("task-lstm").load(path, fitted, epochs=3)
 
 

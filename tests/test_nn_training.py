@@ -1,11 +1,17 @@
 """The shared training loop: it learns, it is seeded, its budget is kept both ways, early stopping keeps the best."""
 
+import os
+import platform
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 pytestmark = pytest.mark.nn
 torch = pytest.importorskip("torch")
 
+from stagetrack import PINNED_KERNELS  # noqa: E402
 from stagetrack.nn.training import fit, masked_cross_entropy, new_network, one_thread, train_network  # noqa: E402
 from stagetrack.nn.windows import Series, Windows  # noqa: E402
 
@@ -111,3 +117,16 @@ def test_one_thread_restores_the_count_after_an_error():
         assert torch.get_num_threads() == 1
         raise RuntimeError
     assert torch.get_num_threads() == threads
+
+
+def _cpu_capability(environment: dict) -> str:
+    code = "import stagetrack, torch; print(torch.backends.cpu.get_cpu_capability())"
+    return subprocess.run([sys.executable, "-c", code], env=environment, capture_output=True, text=True, check=True).stdout.strip()
+
+
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"), reason="the kernels are pinned on x86-64")
+def test_importing_stagetrack_pins_torch_to_the_same_cpu_kernels_on_every_x86_host():
+    # Unpinned, an AVX-512 host trained other networks than an AVX2 one from the same data.
+    unpinned = {k: v for k, v in os.environ.items() if k not in PINNED_KERNELS}
+    assert _cpu_capability(unpinned) in ("AVX2", "DEFAULT")  # DEFAULT: a CPU without AVX2
+    assert _cpu_capability(unpinned | {"ATEN_CPU_CAPABILITY": "default"}) == "DEFAULT"

@@ -225,19 +225,16 @@ def test_estimate_reports_the_current_step(tracker):
     np.testing.assert_array_equal(estimates.steps, run(tracker, OBSERVATIONS))
 
 
-@pytest.mark.parametrize("name", ONLINE)
-def test_a_tracker_used_before_fit_works_or_says_so_in_one_line(name):
-    try:
-        unfitted = make_tracker(name, FITTED, **PARAMS.get(name, {}))
-    except ModuleNotFoundError as error:
-        if error.name != "torch":
-            raise
-        pytest.skip("needs torch")
+def test_a_tracker_used_before_fit_works_or_says_so_in_one_line(tracker):
+    unfitted = make_tracker(tracker.name, FITTED, **PARAMS.get(tracker.name, {}))
     try:
         unfitted.reset()
     except DataError as error:
-        # A tracker that must be fitted says so wherever a trial starts (update() before any reset is Python's AttributeError).
-        for call in (unfitted.reset, lambda: unfitted.predict(OBSERVATIONS[:5])):
+        # A tracker that must be fitted says so on every call that would start or read a trial.
+        fitted_state = tracker.get_state()
+        for call in (unfitted.reset, lambda: unfitted.predict(OBSERVATIONS[:5]),
+                     lambda: unfitted.predict_estimates(OBSERVATIONS[:5]), lambda: unfitted.update(1),
+                     unfitted.get_state, lambda: unfitted.set_state(fitted_state)):
             with pytest.raises(DataError, match=r"call fit\(\)") as raised:
                 call()
             assert "\n" not in str(raised.value)

@@ -115,7 +115,8 @@ class BenchConfig(BaseModel):
         if self.seeds is None:
             self.seeds = REAL_SEEDS if self.data is not None else SYNTHETIC_SEEDS
         if self.out is None:
-            name = "noise" if self.kind == "noise" else f"har-{self.predictions}"
+            # A folder of predictions (predictions/ours) names the run by its last part, not a nested folder.
+            name = "noise" if self.kind == "noise" else f"har-{Path(self.predictions).name}"
             self.out = Path("runs") / (name if self.data is not None else f"synthetic-{name}")
         return self
 

@@ -133,7 +133,8 @@ def serve(
     model: ModelOption = None,
     train_data: TrainDataOption = None,
     select: Annotated[Optional[str], typer.Option(
-        "--select", help="serve only stations matching this key expression chunk, e.g. 'line_a$*'", show_default="all stations")] = None,
+        "--select", help="serve only stations matching this key expression chunk, e.g. 'line_a$*'", show_default="all stations",
+        callback=accepted_by(ServeConfig, "select"))] = None,
     publish: Annotated[Optional[str], typer.Option(
         "--publish", help="'change': on a change of step; 'frame': after every frame", show_default=_default(ServeConfig, "publish"),
         callback=accepted_by(ServeConfig, "publish"))] = None,

@@ -103,6 +103,10 @@ class TrackerSpec(BaseModel):
         return self.model_dump_json()
 
 
+#: A key expression chunk that can match station names: a chunk wildcard, or name characters with single $* among them.
+SELECT_PATTERN = r"\*\*?|(?:\$\*)?[A-Za-z0-9_]+(?:\$\*[A-Za-z0-9_]+)*(?:\$\*)?"
+
+
 class StationConfig(BaseModel):
     """One station; its tracker is the service's default tracker, with the fields given here replaced."""
 
@@ -188,6 +192,13 @@ class ServeConfig(BaseModel):
         if address is not None:
             host_port(address)
         return address
+
+    @field_validator("select")
+    @classmethod
+    def _one_chunk(cls, select: str) -> str:
+        if not re.fullmatch(SELECT_PATTERN, select):
+            raise ValueError("must be '*', '**' or a station name in which $* stands for any characters (e.g. 'line_a$*')")
+        return select
 
     @model_validator(mode="after")
     def _unique_stations(self) -> ServeConfig:

@@ -1,9 +1,10 @@
 """A station's tracker from its :class:`~stagetrack.live.config.TrackerSpec`: fitted file, saved model or start-up fit.
 
 The same registry and the same classes as the benchmarks (:func:`stagetrack.trackers.tracker_class`):
-a method whose class has a class method ``load(path, fitted, **params)`` (the neural trackers, and
-any later tracker that saves itself the same way) is loaded from ``model``; any other is built from
-the fitted durations and, with ``train_data``, fitted on that folder's trials at start-up.
+a method whose class has a class method ``load(path, fitted, **params)`` (the networks and
+``hsmm``; ``params`` may only change their ``inference_params``) is loaded from ``model``; any
+other is built from the fitted durations and, with ``train_data``, fitted on that folder's trials
+at start-up.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import copy
 import logging
 import sys
 from collections.abc import Iterable, Sequence
+from typing import TypeVar
 
 from stagetrack.datasets import open_data
 from stagetrack.durations import FittedTask, fit_durations
@@ -23,18 +25,19 @@ from stagetrack.trial import Trial
 
 log = logging.getLogger(__name__)
 
+T = TypeVar("T", Tracker, type[Tracker])
+
 
 def build_tracker(spec: TrackerSpec) -> Tracker:
     """A ready tracker (reset, at step 0) as ``spec`` describes; a DataError naming what is wrong."""
-    cls = tracker_class(spec.method)
+    cls = _online(tracker_class(spec.method))
     trials = _training_trials(spec)
     fitted = _fitted_task(spec, trials)
     if spec.model is None:
         return fitted_tracker(spec.method, fitted, trials, spec.params, where=spec.train_data)
-    _check_online(cls)
     if not callable(getattr(cls, "load", None)):
         raise DataError(f"{spec.model}: method {spec.method!r} has no saved models; drop 'model'")
-    tracker = cls.load(spec.model, fitted, **spec.params)
+    tracker = _online(cls.load(spec.model, fitted, **spec.params))
     tracker.reset()
     return tracker
 
@@ -42,9 +45,7 @@ def build_tracker(spec: TrackerSpec) -> Tracker:
 def fitted_tracker(method: str, fitted: FittedTask, trials: Sequence[Trial] = (), params: dict | None = None,
                    where: object = None) -> Tracker:
     """An online tracker of ``method`` for ``fitted``, fitted on ``trials`` when there are any, and reset."""
-    cls = tracker_class(method)
-    _check_online(cls)
-    tracker = cls(fitted, **(params or {}))
+    tracker = _online(tracker_class(method)(fitted, **(params or {})))
     if trials:
         log.info("fitting %s on %d trials of %s", method, len(trials), where or "the given trials")
         tracker.fit(trials)
@@ -55,9 +56,12 @@ def fitted_tracker(method: str, fitted: FittedTask, trials: Sequence[Trial] = ()
     return tracker
 
 
-def _check_online(cls: type[Tracker]) -> None:
-    if not cls.online:
-        raise DataError(f"method {cls.name!r} is an offline decoder (it needs the whole trial); it cannot run live")
+def _online(tracker: T) -> T:
+    """The tracker (or tracker class), if it is online: some are offline by class, a lagged hsmm by its parameters."""
+    if not tracker.online:
+        raise DataError(f"method {tracker.name!r} is an offline decoder (it needs the whole trial"
+                        f"{'' if isinstance(tracker, type) else ' or looks ahead'}); it cannot run live")
+    return tracker
 
 
 def build_trackers(specs: dict[str, TrackerSpec]) -> dict[str, Tracker]:

@@ -315,11 +315,9 @@ def selected_stations(config: ServeConfig) -> list:
     """The stations of the configuration that match its ``select`` key expression (all, by default)."""
     import zenoh
 
-    try:
-        selected = zenoh.KeyExpr(obs_key(config.select))
-    except zenoh.ZError as error:
-        raise DataError(f"select {config.select!r}: not a key expression chunk ({error})") from None
+    selected = zenoh.KeyExpr(obs_key(config.select))
     served = [s for s in config.stations if selected.intersects(obs_key(s.name))]
     if not served:
-        raise DataError(f"select {config.select!r} matches none of the stations {[s.name for s in config.stations]}")
+        raise DataError(f"select {config.select!r} (--select, or select: in the plant file) matches none of the stations "
+                        f"{[s.name for s in config.stations]}")
     return served

@@ -85,6 +85,8 @@ class Tracker(ABC):
     param_ranges: ClassVar[Mapping[str, Range]] = {}
     #: State fields that cannot be negative (probabilities, times): :meth:`set_state` refuses a negative value.
     nonnegative_fields: ClassVar[tuple[str, ...]] = ()
+    #: Constructor parameters that a saved tracker may be loaded with anew: they leave its fit as it is.
+    inference_params: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, fitted: FittedTask) -> None:
         self.fitted = fitted
@@ -93,6 +95,15 @@ class Tracker(ABC):
         self._n_actions = fitted.task.n_actions
         self._soft_shape = (fitted.task.n_actions,)
         self.step_ = 0
+
+    @classmethod
+    def check_inference_settings(cls, path: object, settings: Mapping[str, Any]) -> None:
+        """A DataError naming ``path`` if loading the tracker saved there cannot take ``settings``."""
+        fixed = sorted(set(settings) - set(cls.inference_params))
+        if fixed:
+            changeable = ", ".join(cls.inference_params) or "none"
+            raise DataError(f"{path}: {fixed} cannot be changed on loading a saved {cls.name}: they are its fit's "
+                            f"(loading can change: {changeable})")
 
     @classmethod
     def input_key(cls, source: InputSource) -> Hashable | None:

@@ -11,6 +11,7 @@ offline reference that decodes a whole trial at once.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Hashable, Sequence
 from typing import TYPE_CHECKING
 
@@ -133,7 +134,8 @@ class HMMFilter(_FixedHMM):
         prior = self.posterior_ @ self._transitions if self.n_frames_ else self._start
         joint = prior * likelihood
         total = joint.sum()
-        if not total > 0.0:
+        # NaN fails both tests; an infinity makes the total infinite (or NaN) once every step has some mass.
+        if not 0.0 < total < math.inf:
             raise DataError(
                 f"{self.name}: soft observation holds NaN, infinite or negative values, or no mass over the task's "
                 f"actions, so no step has a probability: {np.asarray(observation).tolist()}"

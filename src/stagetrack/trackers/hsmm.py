@@ -274,10 +274,19 @@ class HSMM(Tracker):
         self.step_ = 0
         self.confidence_ = 1.0
 
-    def update(self, observation: Observation) -> int:
-        """Fold one frame's observation into the filtered posterior; return the step (``lag_s`` back, if lagged)."""
+    def _started(self) -> None:
+        """Make sure a trial has started: before fit, reset() says in one line what is missing."""
         if self.posterior_ is None:
             self.reset()
+
+    def get_state(self) -> dict[str, Any]:
+        """The per-trial state as JSON-serialisable values; before any frame, a new trial's."""
+        self._started()
+        return super().get_state()
+
+    def update(self, observation: Observation) -> int:
+        """Fold one frame's observation into the filtered posterior; return the step (``lag_s`` back, if lagged)."""
+        self._started()
         observation = self._observation(observation)
         if type(observation) is not int:
             if observation.min() < 0.0:
@@ -317,8 +326,7 @@ class HSMM(Tracker):
 
     def estimate(self) -> Estimate:
         """The step, its probability and (unlagged) the expected seconds left in it, in the task, to every later step."""
-        if self.posterior_ is None:
-            self.reset()
+        self._started()
         if self.lag_frames:
             return Estimate(self.step_, confidence=self.confidence_)
         steps, confidence, step_left, task_left = self._forecasts(self.posterior_[None])
@@ -333,6 +341,7 @@ class HSMM(Tracker):
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state returned by :meth:`get_state`."""
+        self._started()
         super().set_state(state)
         self.window_posteriors_ = self.window_posteriors_.reshape(-1, self.chain_.n_states)
         self.window_likelihoods_ = self.window_likelihoods_.reshape(-1, self.task.n_steps)
@@ -351,6 +360,7 @@ class HSMM(Tracker):
         With a lag, frame t's step and confidence are smoothed with the frames up to t + lag (or
         the trial's end) and the forecasts are NaN.
         """
+        self._started()
         observations = check_observations(self.task, observations)
         if observations.ndim == 2 and self.top1:
             observations = observations.argmax(axis=1)
@@ -428,8 +438,9 @@ class HSMM(Tracker):
         return path
 
     @classmethod
-    def load(cls, path: str | Path, fitted: FittedTask) -> HSMM:
-        """The tracker saved at ``path`` by :meth:`save`, for ``fitted``'s task."""
+    def load(cls, path: str | Path, fitted: FittedTask, **inference_settings: Any) -> HSMM:
+        """The tracker saved at ``path`` by :meth:`save`, for ``fitted``'s task (every parameter is the fit's)."""
+        cls.check_inference_settings(path, inference_settings)
         path = Path(path)
         try:
             document = json.loads(path.read_text())

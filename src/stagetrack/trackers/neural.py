@@ -53,8 +53,6 @@ class NeuralTracker(Tracker):
 
     state_fields: ClassVar[tuple[str, ...]] = ("lstm_state",)
     param_ranges: ClassVar[Mapping[str, Range]] = {"hidden": COUNT, "layers": COUNT, "fc": COUNT, "random_state": COUNT_OR_ZERO}
-    #: Parameters that change how a trained network is run but not the training.
-    inference_params: ClassVar[tuple[str, ...]] = ()
     #: Modules besides those of the tracker's own classes whose code its training runs; their digest
     #: is part of a saved network's key (:func:`~stagetrack.nn.store.code_digest`).
     training_modules: ClassVar[tuple[str, ...]] = (
@@ -77,6 +75,8 @@ class NeuralTracker(Tracker):
         # One step's network inputs, filled in place through a numpy view: no conversion per frame.
         self._x = torch.zeros(self.n_streams, self.n_inputs)
         self._x_view = self._x.numpy()
+        # No trial has started until fit() or load() gives the tracker a network (see _started).
+        self._lstm_state = None
 
     def __getstate__(self) -> dict[str, Any]:
         # The view and the runner share memory with tensors; pickling would part them, so rebuild them.
@@ -193,8 +193,14 @@ class NeuralTracker(Tracker):
             raise DataError(f"{self.name}: the tracker has no network yet; call fit() or load() first")
         self._lstm_state = self._runner.zero_state(self.n_streams)
 
+    def _started(self) -> None:
+        """Make sure a trial has started: before any network, reset() says in one line what is missing."""
+        if self._lstm_state is None:
+            self.reset()
+
     def update(self, observation: Observation) -> int:
         """Feed one frame; return the current step."""
+        self._started()
         return self._advance(self._features(self._observation(observation)))
 
     def _advance(self, x: torch.Tensor) -> int:
@@ -207,6 +213,7 @@ class NeuralTracker(Tracker):
     @property
     def lstm_state(self) -> list:
         """Hidden and cell state of every LSTM layer, ``[layer][h or c][stream][unit]``."""
+        self._started()
         return state_to_lists(self._lstm_state)
 
     @lstm_state.setter
@@ -268,9 +275,7 @@ class NeuralTracker(Tracker):
     @classmethod
     def load(cls, path: str | Path, fitted: FittedTask, **inference_settings: Any) -> NeuralTracker:
         """The tracker saved at ``path``, for ``fitted``; ``inference_settings`` may override e.g. ``inference``."""
-        unknown = set(inference_settings) - set(cls.inference_params)
-        if unknown:
-            raise DataError(f"{path}: only {cls.inference_params} can be changed on loading, not {sorted(unknown)}")
+        cls.check_inference_settings(path, inference_settings)
         checkpoint = _read_checkpoint(Path(path))
         for field, expected in (("format", CHECKPOINT_FORMAT), ("method", cls.name)):
             if checkpoint.get(field) != expected:
@@ -432,6 +437,7 @@ class WindowedTracker(NeuralTracker):
         """Feed one frame; return the current step."""
         if self.inference == "stream":
             return super().update(observation)
+        self._started()
         with torch.inference_mode():
             logits = self._runner.window(self._push(self._features(self._observation(observation))))
             self.step_ = self._step_from(logits)

@@ -288,6 +288,7 @@ class TrialLSTM(PerTaskNetwork):
 
     def update(self, observation: Observation) -> int:
         """Feed one frame; at the end of a block, run the network on the block's mean. Returns the current step."""
+        self._started()
         observation = self._observation(observation)
         if type(observation) is int:
             self.block_sum[observation] += 1.0
