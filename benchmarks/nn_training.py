@@ -18,7 +18,8 @@ Then times online inference per stream on the test trials (input: their ideal ac
 noise), one frame at a time on one thread, in stream mode (and, for the paper's two networks,
 window mode). Test frame accuracy is shown as a sanity check, not as a result. Prints Markdown
 tables; ``--out DIR`` also writes each as a run folder (``results.csv`` and ``config.json``,
-:func:`stagetrack.run_folder.write_measurements`): ``DIR/training`` and ``DIR/inference``. """
+:func:`stagetrack.run_folder.write_measurements`): ``DIR/training`` and ``DIR/inference``.
+"""
 
 from __future__ import annotations
 

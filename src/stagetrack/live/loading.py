@@ -59,8 +59,8 @@ def fitted_tracker(method: str, fitted: FittedTask, trials: Sequence[Trial] = ()
 def _online(tracker: T) -> T:
     """The tracker (or tracker class), if it is online: some are offline by class, a lagged hsmm by its parameters."""
     if not tracker.online:
-        raise DataError(f"method {tracker.name!r} is an offline decoder (it needs the whole trial"
-                        f"{'' if isinstance(tracker, type) else ' or looks ahead'}); it cannot run live")
+        raise DataError(f"method {tracker.name!r} is an offline decoder (it needs the whole trial or looks ahead); "
+                        "it cannot run live")
     return tracker
 
 
