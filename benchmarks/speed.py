@@ -10,7 +10,8 @@ frames per second of CPU time.
 What the per-frame input check of ``update`` costs: two copies of each online tracker are timed,
 one as it is and one with the check bypassed (the protocol's ``_observation`` replaced by the
 identity; for the rule trackers, which check inline, ``_observe`` replaced by the same run
-counting without the checks), both running every trial in turn, in alternating order, over
+counting without the checks, a soft vector reduced by a compiled ``argmax`` alone, the same numba
+call as the tracker's but for its tests, and a little quicker than numpy's), both running every trial in turn, in alternating order, over
 ``--repeats`` rounds; the check's share is ``1 - unchecked time / checked time`` over all rounds,
 with its smallest and largest value in a single round (how far the machine's noise moves it). Both are copies because a copy
 runs up to 1.5x faster than a tracker that was built and fitted in place (Python lays out its
@@ -28,10 +29,10 @@ import argparse
 import copy
 import sys
 import time
-from operator import index
 from pathlib import Path
 from types import MethodType
 
+import numba
 import numpy as np
 from threadpoolctl import threadpool_limits
 
@@ -138,13 +139,19 @@ def _identity(tracker: Tracker, observation, nan_check: bool = True):
 
 def _count_run(tracker: _RuleTracker, observation) -> int:
     """The rule trackers' ``_observe`` without its checks: the action, and the run of equal frames."""
-    action = observation if type(observation) is int else index(observation.argmax())
+    action = observation if type(observation) is int else _argmax(observation)
     if action == tracker.last_action_:
         tracker.run_length_ = min(tracker.run_length_ + 1, CONFIRMING_FRAMES)
     else:
         tracker.last_action_ = action
         tracker.run_length_ = 1
     return action
+
+
+@numba.njit(cache=True)
+def _argmax(vector) -> int:
+    """``most_probable_action`` without its tests of length and finiteness."""
+    return vector.argmax()
 
 
 def _steps(tracker: Tracker, observations: list) -> list[int]:

@@ -66,6 +66,31 @@ def test_baseline_takes_the_most_probable_action_of_a_soft_observation():
     assert run(Baseline(fitted()), list(soft)) == [0, 0, 1]
 
 
+def readonly(vector: np.ndarray) -> np.ndarray:
+    vector = vector.copy()
+    vector.flags.writeable = False
+    return vector
+
+
+@pytest.mark.parametrize("tracker_class", [Baseline, BaselineProb])
+@pytest.mark.parametrize(
+    "as_vector",
+    [
+        lambda v: v.astype(np.float32),
+        lambda v: (v > 0.5).astype(np.int64),  # one-hot ints
+        lambda v: v > 0.5,  # one-hot bools
+        lambda v: np.stack([v, v], axis=1)[:, 0],  # a strided view
+        readonly,
+        lambda v: v.astype(object),  # numba cannot read it: the full check converts it
+    ],
+)
+def test_rule_trackers_read_every_vector_the_full_check_accepts_alike(tracker_class, as_vector):
+    actions = [1, 1, 1, 2, 2, 2, 3, 3, 3, 0, 0, 0]
+    soft = np.eye(TASK.n_actions)[actions] * 0.6 + 0.1
+    expected = run(tracker_class(fitted()), actions)
+    assert run(tracker_class(fitted()), [as_vector(v) for v in soft]) == expected
+
+
 def test_prob_advances_when_time_in_step_reaches_the_mean_at_threshold_one_half():
     # Threshold 0.5: the CDF reaches it at the mean, here 1 s = 8 frames. Entering step 1 counts
     # 3 frames (index 2); five more frames of any action reach 1 s at index 7.

@@ -188,6 +188,8 @@ class TensorLike:
         (np.array([0.5, 0.5]), r"observation is a vector of shape \(2,\), expected an action index 0..3 or 4 prob"),
         (np.array([0.5, np.nan, 0.2, 0.3]), r"soft observation holds NaN"),
         (np.array([0.5, 0.2, 0.3, np.nan]), r"soft observation holds NaN"),
+        (np.array([0.5, 0.2, np.inf, 0.3]), r"soft observation holds NaN(,| or) infinite"),
+        (np.array([0.5, 0.2, -np.inf, 0.3]), r"soft observation holds NaN(,| or) infinite"),
         (np.array([]), r"observation is a vector of shape \(0,\)"),
         (np.full((1, 4), 0.25), r"observation is a vector of shape \(1, 4\)"),
         (np.full((4, 1), 0.25), r"observation is a vector of shape \(4, 1\)"),

@@ -52,7 +52,7 @@ from stagetrack.reports import (
 from stagetrack.reports.forecasts import f1_vs_lag_figure, lag_variants, reliability_figure, write_forecast_sections
 from stagetrack.reports.tables import condition_title, method_label
 
-VERSIONED_PACKAGES = ("stagetrack", "numpy", "scipy", "scikit-learn", "hmmlearn", "pandas", "torch")
+VERSIONED_PACKAGES = ("stagetrack", "numpy", "numba", "scipy", "scikit-learn", "hmmlearn", "pandas", "torch")
 
 
 class RunStart(NamedTuple):

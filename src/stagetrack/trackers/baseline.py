@@ -11,18 +11,21 @@ from __future__ import annotations
 from operator import index
 
 import numpy as np
+from numba.core.errors import NumbaError
 from scipy.stats import norm
 
 from stagetrack.durations import FittedTask
 from stagetrack.errors import PROBABILITY, check_ranges
 from stagetrack.trackers.base import Observation, Tracker
+from stagetrack.trackers.soft_action import most_probable_action
 
 # The rules only ask whether the last three observations agree, so a run is counted up to three.
 CONFIRMING_FRAMES = 3
 # Stands for the action of the step after the last one: no observation equals it, so neither
 # tracker can move past the last step.
 NO_ACTION = -1
-_TRUE = np.True_
+# A module constant: one lookup fewer per soft frame than np.ndarray.
+NDARRAY = np.ndarray
 
 
 class _RuleTracker(Tracker):
@@ -47,23 +50,19 @@ class _RuleTracker(Tracker):
         """Check the observation, reduce it to an action index and count its run of equal frames.
 
         A soft observation counts as its most probable action. The common cases are checked
-        inline, for speed (a soft update is about a microsecond, so every call counts); anything
+        inline, for speed (a soft update is about a microsecond, so every call counts): an index's
+        range here, an ndarray's size and values in the compiled ``most_probable_action``; anything
         else goes through the full check, which raises or converts it.
         """
         if type(observation) is int and 0 <= observation < self._n_actions:
             action = observation
-        else:
+        elif type(observation) is NDARRAY:
             try:
-                # operator.index makes numpy's index a Python int five times faster than int().
-                action = index(observation.argmax())
-                # argmax stops at the first NaN, so a NaN anywhere is the value read here. An
-                # element of a float vector equals itself as numpy's True; a NaN, the row of a
-                # 2-D array or a tensor's element does not, and takes the full check.
-                if len(observation) != self._n_actions or ((value := observation[action]) == value) is not _TRUE:
-                    raise ValueError("not a float vector of the task's size")
-            except (AttributeError, TypeError, ValueError, IndexError):
-                # Not an ndarray (a list), an empty one, a NaN, a wrong shape: the full check says what it is.
+                action = most_probable_action(observation, self._n_actions)
+            except (ValueError, NumbaError):  # a wrong size, a NaN or an infinity; or a dtype numba cannot read
                 action = _action_of(self._checked(observation))
+        else:  # a list, a numpy int, ...: never passed to numba, which would compile for it
+            action = _action_of(self._checked(observation))
         if action == self.last_action_:
             self.run_length_ = min(self.run_length_ + 1, CONFIRMING_FRAMES)
         else:
