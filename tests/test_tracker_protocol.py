@@ -179,6 +179,8 @@ class TensorLike:
         return 0.25
 
 
+# hmm's own arithmetic meets an infinity (inf * 0) before its total test refuses it; numpy warns.
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 @pytest.mark.parametrize(
     ("observation", "message"),
     [
