@@ -9,15 +9,15 @@ frames per second of CPU time.
 
 What the per-frame input check of ``update`` costs: two copies of each online tracker are timed,
 one as it is and one with the check bypassed (the protocol's ``_observation`` replaced by the
-identity; for the rule trackers, which check inline, ``_observe`` replaced by the same run
-counting without the checks, a soft vector reduced by a compiled ``argmax`` alone, the same numba
-call as the tracker's but for its tests, and a little quicker than numpy's), both running every trial in turn, in alternating order, over
-``--repeats`` rounds; the check's share is ``1 - unchecked time / checked time`` over all rounds,
-with its smallest and largest value in a single round (how far the machine's noise moves it). Both are copies because a copy
-runs up to 1.5x faster than a tracker that was built and fitted in place (Python lays out its
-attributes anew), which would swamp the check. A bypass is used only if it follows a trial exactly as the
-tracker does and no longer rejects an out-of-range action; otherwise the share is reported as
-missing rather than as free.
+identity; for the rule trackers, which check inline, ``_observe`` replaced by the same run counting
+without the checks, a soft vector reduced by a compiled ``argmax`` alone: the same numba call as
+the tracker's but for its tests, and a little quicker than numpy's), both running every trial in
+turn, in alternating order, over ``--repeats`` rounds; the check's share is ``1 - unchecked time /
+checked time`` over all rounds, with its smallest and largest value in a single round (how far the
+machine's noise moves it). Both are copies because a copy runs up to 1.5x faster than a tracker
+that was built and fitted in place (Python lays out its attributes anew), which would swamp the
+check. A bypass is used only if it follows a trial exactly as the tracker does and no longer
+rejects an out-of-range action; otherwise the share is reported as missing rather than as free.
 
 Prints a Markdown table; ``--out DIR`` also writes ``DIR/results.csv`` and ``DIR/config.json``
 (command, versions, machine load), the run folder that ``benchmarks/readme_tables.py`` reads.
