@@ -3,9 +3,9 @@
 A rule tracker's soft update is about a microsecond of Python, so its input check (the vector's
 length, no NaN or infinity) cannot be a few more numpy calls: each costs about 100 ns. Compiled
 with numba, the test is a loop beside ``argmax``, and a failed one raises, so that the caller
-pays no comparison for a valid vector. The first soft vector of a process pays numba's start
-(about half a second); the compiled code is cached on disk, so compiling happens once per
-installation and dtype.
+pays no comparison for a valid vector. The first soft vector of a process pays numba's start:
+about a second when it compiles, once per installation and dtype (the compiled code is cached on
+disk), a quarter of a second after.
 """
 
 from __future__ import annotations
