@@ -148,7 +148,9 @@ def _count_run(tracker: _RuleTracker, observation) -> int:
     return action
 
 
-@numba.njit(cache=True)
+# Not cached on disk: the test loads this script as a module without a name, whose cache file
+# a later run of the script cannot load.
+@numba.njit
 def _argmax(vector) -> int:
     """``most_probable_action`` without its tests of length and finiteness."""
     return vector.argmax()

@@ -1,6 +1,8 @@
 """benchmarks/speed.py on a tiny input: what it writes for the README's speed table."""
 
 import importlib.util
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -45,3 +47,15 @@ def test_the_check_share_pools_the_time_of_every_round(monkeypatch):
     frames = 2 * sum(t.n_frames for t in trials)
     assert row["frames_per_s"] == pytest.approx(frames / (2 * (1.0 + 3.0)))
     assert row["unchecked_frames_per_s"] == pytest.approx(frames / (2 * (0.5 + 2.7)))
+
+
+def test_the_script_runs_as_the_readme_runs_it_after_the_tests_have_imported_it(tmp_path):
+    # The tests load speed.py as a nameless module; nothing they leave behind may break the script.
+    speed.main(["--methods", "baseline", "--frames", "300", "--repeats", "1"])
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "speed.py"), "--methods", "baseline", "--frames", "300",
+         "--repeats", "1", "--out", str(tmp_path)],
+        capture_output=True, text=True, check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert set(pd.read_csv(tmp_path / "results.csv")["input"]) == {"hard", "soft"}
