@@ -47,6 +47,16 @@ def run(*args):
         (["har", "train", "--data", ".", "--seed", "-1"], "error: --seed must be greater than or equal to 0"),
         (["bench", "noise", "--methods", "task-lstm[lr=-1]"], "error: --methods: task-lstm: parameter 'lr' must be a number > 0, got -1"),
         (["bench", "noise", "--methods", "hsmm[temper=2]"], "error: --methods: hsmm: parameter 'temper' must be a number in (0, 1], got 2"),
+        (["bench", "noise", "--tasks", "bogus"], "error: --tasks: unknown task 'bogus'; expected one of"),
+        (["har", "train", "--data", "/no/such/folder"], "error: --data: folder /no/such/folder does not exist"),
+        (["har", "crossval", "--data", "/no/such/folder"], "error: --data: folder /no/such/folder does not exist"),
+        (["har", "predict", "--data", "/no/such/folder", "--model", "x.pt"], "error: --data: folder /no/such/folder does not exist"),
+        (["har", "train", "--data", ".", "--layout", "bogus"], "error: --layout: unknown skeleton layout 'bogus': expected one of"),
+        (["har", "train", "--data", ".", "--tasks", "bogus"], "error: --tasks: unknown task 'bogus'; expected one of"),
+        (["har", "train", "--data", ".", "--pose-root", "/no/such/folder"], "error: --pose-root: folder /no/such/folder does not exist"),
+        (["replay", "--data", "/no/such/folder", "--trial", "x"], "error: --data: folder /no/such/folder does not exist"),
+        (["serve", "--stations", "a", "--method", "baseline", "--task", "lack_side_table", "--train-data", "/no/such/folder"],
+         "error: --train-data: folder /no/such/folder does not exist"),
     ],
 )
 def test_a_bad_option_value_is_one_line_naming_the_flag(args, message, tmp_path):
@@ -54,6 +64,14 @@ def test_a_bad_option_value_is_one_line_naming_the_flag(args, message, tmp_path)
     assert result.exit_code == 2, result.output
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(message), result.output
+
+
+def test_an_unreachable_scheduler_is_one_line_after_the_synthetic_note_and_before_any_fitting(tmp_path):
+    pytest.importorskip("distributed", reason="the dask extra is not installed")
+    result = run("bench", "noise", "--scheduler", "bogus", "--out", tmp_path)
+    assert result.exit_code == 2, result.output
+    note, error = result.output.strip().splitlines()
+    assert note.startswith("Synthetic trials") and error.startswith("error: --scheduler bogus: cannot reach a Dask scheduler")
 
 
 def test_a_file_that_is_not_a_folder_is_named_so(tmp_path):

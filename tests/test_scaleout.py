@@ -24,8 +24,9 @@ def test_sweep_on_a_local_dask_cluster_equals_the_local_run():
     assert all((local.confusions[k] == remote.confusions[k]).all() for k in local.confusions)
 
 
-def test_an_unreachable_scheduler_is_one_clear_error(monkeypatch):
+def test_an_unreachable_scheduler_is_one_clear_error_before_any_fitting(monkeypatch):
     monkeypatch.setattr("stagetrack.scaleout.CONNECT_TIMEOUT_S", 0.5)
+    monkeypatch.setattr("stagetrack.experiments.fit_trackers", lambda *args: pytest.fail("fitted before connecting"))
     with pytest.raises(DataError, match="tcp://127.0.0.1:9: cannot reach a Dask scheduler"):
         run_benchmark(BenchConfig(methods=["baseline"], tasks=["lack_side_table"], synthetic_trials=4, seeds=1,
                                   scheduler="tcp://127.0.0.1:9"), progress=False)

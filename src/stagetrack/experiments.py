@@ -45,7 +45,7 @@ from stagetrack.metrics import (
 from stagetrack.observations import InputSource, SimulatedNoise
 from stagetrack.progress import Progress, Relay
 from stagetrack.reports.tables import condition_title, task_title
-from stagetrack.scaleout import cluster_backend
+from stagetrack.scaleout import cluster, cluster_backend
 from stagetrack.splits import Split, split_tasks
 from stagetrack.trackers import Tracker, make_tracker, tracker_class
 from stagetrack.trial import Trial
@@ -142,13 +142,13 @@ def run_benchmark(config: BenchConfig, progress: bool = True) -> BenchResult:
     splits = {seed: split_tasks(trials, config.split, seed) for seed in range(config.split_seeds)}
     notes += [f"{name}: {len(s.train)} train, {len(s.validation)} val, {len(s.test)} test" for name, s in splits[0].items()]
     cpu_s: dict[str, float] = {}
-    with Progress(Console(stderr=True), enabled=progress) as shown:
+    with cluster(config.scheduler) as client, Progress(Console(stderr=True), enabled=progress) as shown:
         trackers = fit_trackers(config, splits, conditions, shown, notes, cpu_s)
         # Fits stay local (their progress relays to this process); scoring may go to a cluster.
         jobs = list(_jobs(splits, trackers, conditions))
         if not jobs:
             raise DataError(f"{where}: no test trial to score (with recognizer outputs, where the run reads them)")
-        with cluster_backend(config.scheduler):
+        with cluster_backend(client):
             outputs = _run_parallel(jobs, config.n_jobs, shown, cpu_s)
     result = _collect(outputs, config.methods, notes)
     result.cpu_s = {phase: round(seconds, 1) for phase, seconds in cpu_s.items()}

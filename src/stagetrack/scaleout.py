@@ -17,22 +17,31 @@ from stagetrack.errors import DataError
 CONNECT_TIMEOUT_S = 5
 
 
-def cluster_backend(scheduler: str | None):
-    """A context in which joblib runs on the Dask cluster at ``scheduler``; None: joblib's local default."""
-    return nullcontext() if scheduler is None else _dask(scheduler)
-
-
 @contextmanager
-def _dask(scheduler: str) -> Iterator[None]:
+def cluster(scheduler: str | None) -> Iterator[object | None]:
+    """The Dask client of the scheduler at ``scheduler`` while the context lasts; None: no cluster.
+
+    It connects on entering, so that a bad address fails before any tracker is fitted.
+    """
+    if scheduler is None:
+        yield None
+        return
     try:
         from dask.distributed import Client
     except ImportError as error:
         raise DataError("--scheduler needs the dask extra: pip install 'stagetrack[dask]'") from error
-    from joblib import parallel_config
-
     try:
         client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError, ValueError) as error:
         raise DataError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({error})") from error
-    with client, parallel_config(backend="dask"):
-        yield
+    with client:
+        yield client
+
+
+def cluster_backend(client: object | None):
+    """A context in which joblib runs on the cluster of ``client`` (from :func:`cluster`); None: joblib's local default."""
+    if client is None:
+        return nullcontext()
+    from joblib import parallel_config
+
+    return parallel_config(backend="dask")

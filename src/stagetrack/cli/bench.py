@@ -17,6 +17,7 @@ from stagetrack.cli.common import (
     SplitOption,
     SplitSeedsOption,
     TasksOption,
+    check_tasks,
     command_line,
     config_default,
     console,
@@ -58,6 +59,7 @@ def _bench(kind: str, config_file: Optional[Path], **options) -> Path:
     if kind == "har" and config.data is None:
         raise DataError("bench har needs --data DIR (or data: in --config), a dataset folder with recognizer outputs")
     origin = setting_origin(options, config_file)
+    check_tasks(config.tasks, config.data is None, origin("--tasks", "tasks"))
     output_folder(config.out, origin("--out", "out"))
     models_folder(config, origin)
     if config.data is None and kind == "noise":

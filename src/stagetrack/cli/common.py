@@ -214,3 +214,25 @@ def csv_list(text: Optional[str], cast: Callable = str, flag: str = "") -> Optio
 def command_line() -> str:
     """The command line as typed, for the run folder."""
     return "stagetrack " + shlex.join(sys.argv[1:])
+
+
+def check_tasks(names: Optional[list[str]], synthetic: bool, flag: str) -> None:
+    """A DataError naming ``flag`` for a task name the trials cannot be of (built-in tasks; synthetic: their profiles)."""
+    if not names:
+        return
+    from stagetrack.datasets.synthetic import builtin_profiles
+    from stagetrack.task import builtin_task_names
+
+    known = list(builtin_profiles()) if synthetic else builtin_task_names()
+    # The synthetic trials of a task are also asked for by their own name (synthetic_<task>).
+    unknown = [n for n in names if (real_task_name(n) if synthetic else n) not in known]
+    if unknown:
+        what = "task" if len(unknown) == 1 else "tasks"
+        raise DataError(f"{flag}: unknown {what} {', '.join(map(repr, unknown))}; expected one of {', '.join(known)}")
+
+
+def real_task_name(task: str) -> str:
+    """The built-in task a synthetic task name (synthetic_<task>) stands for; a real name as it is."""
+    from stagetrack.datasets.synthetic import SYNTHETIC_PREFIX
+
+    return task.removeprefix(SYNTHETIC_PREFIX)

@@ -16,7 +16,9 @@ from stagetrack.cli.common import (
     SeedOption,
     SplitOption,
     TasksOption,
+    check_tasks,
     command_line,
+    existing_folder,
     console,
     csv_list,
     output_folder,
@@ -25,8 +27,21 @@ from stagetrack.cli.common import (
 
 har_app = typer.Typer(no_args_is_help=True, help="The ST-GCN recognizer: skeletons to per-frame action probabilities.")
 
-DataDirOption = Annotated[Path, typer.Option("--data", help="dataset folder")]
-LayoutOption = Annotated[str, typer.Option("--layout", help="skeleton layout (see `stagetrack har layouts`)")]
+DataDirOption = Annotated[Path, typer.Option("--data", help="dataset folder", callback=existing_folder)]
+
+
+def layout_name(name: str) -> str:
+    """Typer callback: the name, if it is a built-in skeleton layout."""
+    from stagetrack.skeletons.layouts import LAYOUTS
+
+    if name not in LAYOUTS:
+        raise typer.BadParameter(f"unknown skeleton layout {name!r}: expected one of {', '.join(LAYOUTS)}")
+    return name
+
+
+LayoutOption = Annotated[
+    str, typer.Option("--layout", help="skeleton layout (see `stagetrack har layouts`)", callback=layout_name)
+]
 ParamOption = Annotated[
     Optional[list[str]],
     typer.Option("--param", help="recognizer parameter NAME=VALUE, repeatable (see `har params`)", show_default="none"),
@@ -36,7 +51,10 @@ ParamsFileOption = Annotated[
 ]
 PoseRootOption = Annotated[
     Optional[Path],
-    typer.Option("--pose-root", help="folder below which OpenPose files lie", show_default="the IKEA ASM folder"),
+    typer.Option(
+        "--pose-root", help="folder below which OpenPose files lie", show_default="the IKEA ASM folder",
+        callback=existing_folder,
+    ),
 ]
 QuietOption = Annotated[bool, typer.Option("--quiet", help="no progress output", show_default="off")]
 
@@ -202,6 +220,7 @@ def _open(data: Path, layout: str, tasks: Optional[str]):
     from stagetrack.task import builtin_tasks
 
     dataset = LAYOUT_DATASETS[get_layout(layout).name]
+    check_tasks(csv_list(tasks), False, "--tasks")
     folder = open_data(data)
     names = csv_list(tasks) or [t.name for t in builtin_tasks(dataset)]
     trials = folder.trials(names)

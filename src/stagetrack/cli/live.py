@@ -17,7 +17,7 @@ from typing import Annotated, Any, Callable, Optional
 import typer
 from pydantic import BaseModel, ValidationError
 
-from stagetrack.cli.common import csv_list, note, reports_data_errors
+from stagetrack.cli.common import csv_list, existing_folder, note, reports_data_errors
 from stagetrack.errors import DataError
 from stagetrack.live.config import ServeConfig, TrackerSpec, ZenohSettings, endpoint_port
 from stagetrack.live.replay import DEFAULT_RECOGNIZER, SYNTHETIC_NOISE
@@ -101,7 +101,7 @@ FittedOption = Annotated[Optional[Path], typer.Option(
     "--fitted", help="fitted step durations (JSON, e.g. a run folder's fitted/*.json)", show_default="none")]
 ModelOption = Annotated[Optional[Path], typer.Option("--model", help="saved tracker, e.g. a network's .pt", show_default="none")]
 TrainDataOption = Annotated[Optional[Path], typer.Option(
-    "--train-data", help="data folder to fit the tracker on at start-up", show_default="none")]
+    "--train-data", help="data folder to fit the tracker on at start-up", show_default="none", callback=existing_folder)]
 DashboardOption = Annotated[Optional[str], typer.Option(
     "--dashboard", help="serve the web dashboard at HOST:PORT, e.g. 127.0.0.1:8000 (port 0: a free one)",
     show_default="no dashboard", callback=accepted_by(ServeConfig, "dashboard"))]
@@ -204,7 +204,7 @@ def wait_for_stop(stop: threading.Event, duration: float | None = None) -> None:
 @reports_data_errors
 def replay(
     station: Annotated[str, typer.Option("--station", help="station to publish to", callback=station_name)] = "station_1",
-    data: Annotated[Optional[Path], typer.Option("--data", help="data folder of the real trial", show_default="none")] = None,
+    data: Annotated[Optional[Path], typer.Option("--data", help="data folder of the real trial", show_default="none", callback=existing_folder)] = None,
     trial: Annotated[Optional[str], typer.Option(
         "--trial", help="real trial name, e.g. Lack_TV_Bench/0006_black_table_04_02_2019_08_20_12_00", show_default="none")] = None,
     predictions: Annotated[Optional[str], typer.Option(

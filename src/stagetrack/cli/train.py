@@ -16,15 +16,16 @@ from stagetrack.cli.common import (
     SeedOption,
     SplitOption,
     TasksOption,
+    check_tasks,
     console,
     csv_list,
     models_folder,
     note,
-    synthetic_note,
+    real_task_name,
     reports_data_errors,
+    synthetic_note,
     setting_origin,
 )
-from stagetrack.errors import DataError
 
 
 def network_method(method: str) -> str:
@@ -60,7 +61,7 @@ def train(
     options = dict(data=data, split=split, methods=[method], tasks=csv_list(tasks), models_dir=models, n_jobs=jobs)
     settings = load_config(config, **options)
     origin = setting_origin(options, config)
-    _check_tasks(settings.tasks, settings.data is None, origin("--tasks", "tasks"))
+    check_tasks(settings.tasks, settings.data is None, origin("--tasks", "tasks"))
     models_folder(settings, origin)
     if settings.data is None:
         synthetic_note(settings.synthetic_trials, "the networks are for the synthetic tasks (synthetic_<task>), a demo")
@@ -78,21 +79,6 @@ def train(
     note(f"{method} fitted on {source} (split {settings.split}, seed {seed})", markup=False)
 
 
-def _check_tasks(names: Optional[list[str]], synthetic: bool, flag: str) -> None:
-    """A DataError naming ``flag`` for a task name the trials cannot be of (built-in tasks; synthetic: their profiles)."""
-    if not names:
-        return
-    from stagetrack.datasets.synthetic import builtin_profiles
-    from stagetrack.task import builtin_task_names
-
-    known = list(builtin_profiles()) if synthetic else builtin_task_names()
-    # The synthetic trials of a task are also asked for by their own name (synthetic_<task>).
-    unknown = [n for n in names if (_real_name(n) if synthetic else n) not in known]
-    if unknown:
-        what = "task" if len(unknown) == 1 else "tasks"
-        raise DataError(f"{flag}: unknown {what} {', '.join(map(repr, unknown))}; expected one of {', '.join(known)}")
-
-
 def _network_lines(tracker: Any, data: Optional[Path], seed: int, config: Optional[Path]) -> list[str]:
     """Where a network was trained to or loaded from (checkpoint and sidecar), and how ``stagetrack serve`` runs it."""
     from stagetrack.experiments import shown_path
@@ -107,14 +93,14 @@ def _network_lines(tracker: Any, data: Optional[Path], seed: int, config: Option
     serve = f"stagetrack serve --stations cell_1 --method {tracker.name} --model {checkpoint}"
     if data is None:
         # A bench run on the same synthetic trials and split writes the durations fitted on the same training trials.
-        bench = f"stagetrack bench noise --tasks {_real_name(task)} --methods baseline --noise 0"
+        bench = f"stagetrack bench noise --tasks {real_task_name(task)} --methods baseline --noise 0"
         bench += f" --split-seeds {seed + 1}" if seed else ""
         bench += f" --config {shown_path(config)}" if config is not None else ""
         lines.append(
             f"serve it: `{serve} --fitted runs/synthetic-noise/fitted/{task}__split{seed}.json` (durations of the "
             f"synthetic task, written by `{bench}`; train writes none). "
-            f"Trained on synthetic trials, it serves only {task} (e.g. `stagetrack replay --synthetic {_real_name(task)}`), "
-            f"not the real {_real_name(task)}: train with --data DIR for that."
+            f"Trained on synthetic trials, it serves only {task} (e.g. `stagetrack replay --synthetic {real_task_name(task)}`), "
+            f"not the real {real_task_name(task)}: train with --data DIR for that."
         )
     else:
         lines.append(
@@ -122,9 +108,3 @@ def _network_lines(tracker: Any, data: Optional[Path], seed: int, config: Option
             f"on the folder's {task} trials; train writes none; or --fitted from a bench run's fitted/ folder)"
         )
     return lines
-
-
-def _real_name(task: str) -> str:
-    from stagetrack.datasets.synthetic import SYNTHETIC_PREFIX
-
-    return task.removeprefix(SYNTHETIC_PREFIX)
