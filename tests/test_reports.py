@@ -233,6 +233,22 @@ def test_example_trial_plot_is_small_multiples_with_step_names_and_the_input_bel
         example_trial_figure(task, truth, {"hmm": truth[:-1]}, hard, 25.0, "short")
 
 
+def test_example_trial_plot_of_many_methods_takes_two_columns_and_stays_about_a_page_tall():
+    task = load_task("ha4m_gear_train")
+    truth = np.repeat(np.arange(task.n_steps), 25)
+    methods = ["baseline", "baseline-prob", "hmm", "hmm-viterbi", "task-lstm", "action-lstm", "hsmm", "trial-lstm"]
+    figure = example_trial_figure(task, truth, dict.fromkeys(methods, truth), task.step_actions[truth], 25.0, "t")
+    *panels, actions = figure.axes
+    figure.canvas.draw()
+    assert len({round(ax.get_position().x0, 3) for ax in panels}) == 2
+    width, height = figure.get_size_inches()
+    assert width <= 8 and height <= 12  # one column of eight 19-step panels was 19.8 in
+    # Step names on the left column only, times under the last row: its scale is not the input panel's.
+    named = [any(t.get_visible() for t in ax.get_yticklabels()) for ax in panels]
+    timed = [any(t.get_visible() and t.get_text() for t in ax.get_xticklabels()) for ax in panels]
+    assert named == [True, False] * 4 and timed == [False] * 6 + [True, True]
+
+
 def test_a_tiny_run_renders_every_figure_and_labels_synthetic_trials(tmp_path):
     from stagetrack.config import load_config
     from stagetrack.experiments import run_benchmark

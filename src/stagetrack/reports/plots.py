@@ -26,6 +26,8 @@ DPI = 150
 SMALL = 7
 #: Confusion matrices per row of a grid.
 CONFUSION_COLUMNS = 3
+#: Most methods an example-trial figure draws in one column of panels.
+ONE_COLUMN_METHODS = 4
 
 
 def method_colours(methods: list[str]) -> dict[str, tuple]:
@@ -149,7 +151,8 @@ def example_trial_figure(
     """One trial over time, as small multiples: a panel per method (its estimate over the true step), the input below.
 
     The step axes name every step; the bottom panel shows the input action of each frame (the most
-    probable one for soft input).
+    probable one for soft input). Beyond four methods the panels take two columns, named on the
+    left only, so that the figure stays about a page tall.
     """
     observations = np.asarray(observations)
     actions = observations.argmax(axis=1) if observations.ndim == 2 else observations
@@ -157,14 +160,20 @@ def example_trial_figure(
         if len(values) != len(true_steps):
             raise ValueError(f"{name}: {len(values)} frames, but the true steps have {len(true_steps)}")
     seconds = np.arange(len(true_steps)) / fps
+    n_cols = 1 if len(predictions) <= ONE_COLUMN_METHODS else 2
+    n_rows = -(-len(predictions) // n_cols)
     step_height = max(1.1, 0.1 * task.n_steps)
     action_height = max(0.8, 0.12 * task.n_actions)
-    heights = [step_height] * len(predictions) + [action_height]
+    heights = [step_height] * n_rows + [action_height]
     figure = Figure(figsize=(8, sum(heights) + 0.25 * len(heights) + 0.8), layout="constrained")
-    axes = figure.subplots(len(heights), 1, sharex=True, height_ratios=heights)
+    grid = figure.add_gridspec(len(heights), n_cols, height_ratios=heights)
+    axes = [figure.add_subplot(grid[i // n_cols, i % n_cols]) for i in range(len(predictions))]
+    axes.append(figure.add_subplot(grid[-1, :]))
+    for ax in axes[1:]:
+        ax.sharex(axes[0])
     colours = method_colours(list(predictions))
     step_names = [task.step_name(s) for s in range(task.n_steps)]
-    for ax, (name, predicted) in zip(axes, predictions.items()):
+    for i, (ax, (name, predicted)) in enumerate(zip(axes, predictions.items())):
         ax.step(seconds, true_steps, where="post", color="0.55", alpha=0.45, linewidth=4, label="true step")
         ax.step(seconds, predicted, where="post", color=colours[name], linewidth=1.1, label="estimate")
         ax.set_ylim(-0.6, task.n_steps - 0.4)
@@ -172,7 +181,9 @@ def example_trial_figure(
         ax.text(0.005, 0.96, name, transform=ax.transAxes, ha="left", va="top", fontsize=8, fontweight="bold",
                 bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1.5})
         ax.grid(alpha=0.25)
-        ax.tick_params(axis="y", labelsize=SMALL, length=2)
+        ax.tick_params(axis="y", labelsize=SMALL, length=2, labelleft=i % n_cols == 0)
+        # Times on the last row of panels: beside two columns, the input panel's scale is not theirs.
+        ax.tick_params(axis="x", labelbottom=n_cols > 1 and i >= len(predictions) - n_cols, labelsize=SMALL)
     axes[0].legend(loc="lower right", fontsize=7, ncols=2, framealpha=0.85)
     actions_ax = axes[-1]
     actions_ax.scatter(seconds, actions, s=4, marker="|", linewidths=0.8, color="0.3")
