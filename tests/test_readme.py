@@ -92,14 +92,20 @@ def test_every_table_with_figures_is_generated():
     assert numeric == [], "a table with right-aligned (numeric) columns is written by hand"
 
 
-def test_results_prose_quotes_only_numbers_of_the_generated_tables():
-    """Outside its tables, the results section cites a number only if a table holds it, or as the paper's ("paper 83.3 / 82.0")."""
-    text = section("Results on the real data")
+def test_prose_quotes_only_numbers_of_the_generated_tables():
+    """Outside its tables, the README cites a decimal number only if a generated table holds it.
+
+    Not results, and so left out: the paper's numbers ("paper 83.3 / 82.0"), code and commands
+    (in backticks or code blocks), Python versions, and the hand-written tables of settings (the
+    numeric tables are generated: see the test above).
+    """
+    text = README.read_text()
     tables = "".join(m.group("body") for m in _regions())
     prose = re.sub(r"```.*?```", "", readme_tables.REGION.sub("", text), flags=re.S)
+    prose = re.sub(r"`[^`\n]*`|^\|.*$|Python [≥ ]*\d+\.\d+", "", prose, flags=re.M)
     cited = [(m.start(), m.group()) for m in re.finditer(r"(?<![\w.])\d+\.\d+(?![\w.])", prose)]
     ours = [number for start, number in cited if not re.search(r"paper [\d.\s/%]*$", prose[:start])]
-    assert ours, "the results prose cites none of the tables' figures"
+    assert ours, "the prose cites none of the tables' figures"
     unknown = [number for number in ours if not re.search(rf"(?<![\d.]){re.escape(number)}(?!\d)", tables)]
     assert unknown == [], f"numbers in the prose that no generated table holds: {unknown}"
 
