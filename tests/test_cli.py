@@ -305,3 +305,14 @@ def option_help(command: list[str]) -> dict[str, str]:
 @pytest.mark.parametrize(("predictions", "out"), [("stgcn", "runs/synthetic-har-stgcn"), ("predictions/ours/", "runs/synthetic-har-ours")])
 def test_a_recognizer_run_folder_is_named_by_the_recognizer_not_its_path(predictions, out):
     assert BenchConfig(kind="har", predictions=predictions).out == Path(out)
+
+
+def test_reproduce_on_the_real_data_finds_the_folder_once_for_both_benchmarks(shared_data, tmp_path, monkeypatch):
+    import stagetrack.datasets.folder as folder
+
+    found = []
+    monkeypatch.setattr(folder, "find_ikea_folder", lambda path, real=folder.find_ikea_folder: found.append(path) or real(path))
+    result = run("reproduce", "--data", shared_data, "--methods", "baseline", "--split-seeds", "1", "--out", tmp_path, "--jobs", "1")
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "noise" / "results.csv").is_file() and (tmp_path / "har-stgcn" / "results.csv").is_file()
+    assert found == [shared_data]

@@ -133,9 +133,14 @@ def load_trials(config: BenchConfig, folder: DataFolder | None = None) -> tuple[
     return folder.trials(config.tasks, ha4m_split=config.ha4m_split), str(config.data)
 
 
-def run_benchmark(config: BenchConfig, progress: bool = True) -> BenchResult:
-    """Run the benchmark that ``config`` describes; ``progress`` shows bars or status lines on stderr."""
-    folder = open_data(config.data) if config.data is not None else None
+def run_benchmark(config: BenchConfig, progress: bool = True, folder: DataFolder | None = None) -> BenchResult:
+    """Run the benchmark that ``config`` describes; ``progress`` shows bars or status lines on stderr.
+
+    ``folder``: ``config.data`` as already opened (:func:`~stagetrack.datasets.open_data`), for a
+    caller that runs several benchmarks on it; None opens it here.
+    """
+    if folder is None and config.data is not None:
+        folder = open_data(config.data)
     trials, where = load_trials(config, folder)
     notes = [f"trials: {len(trials)} from {where}"]
     conditions = input_conditions(config, folder, trials, notes)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import TYPE_CHECKING, Annotated, Optional
 
 import typer
 from rich.markup import escape
@@ -34,6 +34,9 @@ from stagetrack.cli.common import (
 from stagetrack.config import REAL_SEEDS, SYNTHETIC_SEEDS
 from stagetrack.errors import DataError
 
+if TYPE_CHECKING:
+    from stagetrack.datasets import DataFolder
+
 SchedulerOption = Annotated[
     Optional[str],
     typer.Option("--scheduler", help="score on the Dask scheduler at ADDRESS (e.g. tcp://host:8786)", show_default="local processes"),
@@ -48,7 +51,8 @@ HarDataOption = Annotated[
 ]
 
 
-def _bench(kind: str, config_file: Optional[Path], **options) -> Path:
+def _bench(kind: str, config_file: Optional[Path], folder: "DataFolder | None" = None, **options) -> Path:
+    """Run one benchmark from the command line's options and write its run folder; ``folder``: the data, already opened."""
     from stagetrack.config import load_config
     from stagetrack.experiments import run_benchmark
     from stagetrack.progress import Progress
@@ -64,7 +68,7 @@ def _bench(kind: str, config_file: Optional[Path], **options) -> Path:
     models_folder(config, origin)
     if config.data is None and kind == "noise":
         synthetic_note(config.synthetic_trials)
-    result = run_benchmark(config)
+    result = run_benchmark(config, folder=folder)
     with Progress(console) as progress:
         folder = write_run(result, config, command_line(), started, progress)
     for line in result.notes:
@@ -157,15 +161,17 @@ def reproduce(
     """The paper's experiments: the noise benchmark, and the HAR benchmark where recognizer outputs exist."""
     from stagetrack.datasets import open_data
 
-    # One models folder for both runs: the networks trained for the noise run serve the HAR run.
-    common = dict(data=data, split_seeds=split_seeds, methods=csv_list(methods), n_jobs=jobs, models_dir=models)
+    # One models folder for both runs: the networks trained for the noise run serve the HAR run;
+    # one opened data folder too.
+    folder = open_data(data) if data is not None else None
+    common = dict(data=data, folder=folder, split_seeds=split_seeds, methods=csv_list(methods), n_jobs=jobs, models_dir=models)
     _bench("noise", config, out=out / ("noise" if data is not None else "synthetic-noise"), **common)
     if data is None:
         note(
             "HAR benchmark: not run, synthetic trials have no recognizer outputs; "
             "`stagetrack reproduce --data DIR` runs it on IKEA ASM with DIR/ikea_asm/predictions/stgcn.json."
         )
-    elif "stgcn" in open_data(data).recognizer_names():
+    elif "stgcn" in folder.recognizer_names():
         _bench("har", config, out=out / "har-stgcn", predictions="stgcn", **common)
     else:
         note(f"HAR benchmark: not run, {data} holds no stgcn outputs (predictions/stgcn.json).")
