@@ -20,6 +20,7 @@ from stagetrack.reports import (
     segment_table,
     summarise,
 )
+from stagetrack.reports.plots import PAGE_WIDTH
 from stagetrack.task import load_task
 
 DATASETS = {"ha4m_gear_train": "ha4m", "lack_side_table": "ikea_asm", "lack_tv_bench": "ikea_asm"}
@@ -200,10 +201,16 @@ def test_confusion_plot_is_a_grid_with_named_steps(tmp_path):
     panels = [ax for ax in figure.axes if ax.get_title() in methods]
     assert [ax.get_title() for ax in panels] == methods
     rows = sorted({round(ax.get_position().y0, 3) for ax in panels})
-    assert len(rows) == 2  # three panels a row, not one long strip
+    assert len(rows) == 3  # two 19-step panels a row fit a page, not one long strip
     left = min(panels, key=lambda ax: ax.get_position().x0)
     assert [t.get_text() for t in left.get_yticklabels()] == [task.step_name(s) for s in range(task.n_steps)]
-    assert figure.get_size_inches()[0] <= 10 and figure._suptitle.get_text() == "HA4M Gear Train, noise 0.3"
+    assert figure.get_size_inches()[0] <= PAGE_WIDTH and figure._suptitle.get_text() == "HA4M Gear Train, noise 0.3"
+    # The column whose bottom panel is empty names its predicted steps under the panel above.
+    last = panels[-2]
+    assert last.get_xlabel() == "predicted step" and any(t.get_visible() for t in last.get_xticklabels())
+    smaller = confusion_figure(_confusions(load_task("lack_side_table"), methods), load_task("lack_side_table"), "t")
+    smaller.draw_without_rendering()
+    assert len({round(ax.get_position().y0, 3) for ax in smaller.axes if ax.get_title() in methods}) == 2
     side = load_task("lack_side_table")
     assert _is_png(save_figure(confusion_figure(_confusions(side, ["baseline", "hmm"]), side, "t"), tmp_path / "c" / "m.png"))
     with pytest.raises(ValueError, match="shape"):

@@ -24,7 +24,9 @@ from stagetrack.task import Task
 DPI = 150
 #: Smallest font (points) of tick labels.
 SMALL = 7
-#: Confusion matrices per row of a grid.
+#: Width of a page-wide figure (inches).
+PAGE_WIDTH = 8.0
+#: Confusion matrices per row of a grid, at most.
 CONFUSION_COLUMNS = 3
 #: Most methods an example-trial figure draws in one column of panels.
 ONE_COLUMN_METHODS = 4
@@ -101,13 +103,16 @@ def confusion_figure(confusions: dict[str, np.ndarray], task: Task, title: str) 
                 f"{method}: confusion matrix of shape {np.shape(counts)}, expected "
                 f"({task.n_steps}, {task.n_steps}) for task {task.name!r}"
             )
-    n_cols = min(len(confusions), CONFUSION_COLUMNS)
-    n_rows = -(-len(confusions) // n_cols)
     names = [task.step_name(s) for s in range(task.n_steps)]
     # Room on the left for the longest step name; an ImageGrid places the square panels directly
     # (a layout engine would measure every tick label, several times as slow).
     left = 0.15 + 0.055 * max(len(n) for n in names)
-    panel = 2.2
+    # A row and a column of the matrix for every 7-point step number: as many panels across as
+    # fit a page, three at most.
+    panel = max(1.4, 0.115 * task.n_steps)
+    fitting = int((PAGE_WIDTH - left - 0.9) // (panel + 0.12))
+    n_cols = max(1, min(len(confusions), CONFUSION_COLUMNS, fitting))
+    n_rows = -(-len(confusions) // n_cols)
     width = panel * n_cols + left + 0.9
     figure = Figure(figsize=(width, panel * n_rows + 0.35 * n_rows + 0.8))
     grid = ImageGrid(
@@ -129,6 +134,10 @@ def confusion_figure(confusions: dict[str, np.ndarray], task: Task, title: str) 
         ax.tick_params(axis="x", labelrotation=90 if task.n_steps > 12 else 0)
     for ax in grid[len(confusions):]:
         ax.set_visible(False)
+        # The panel above an empty one ends its column: it carries the predicted steps.
+        above = grid[grid.axes_all.index(ax) - n_cols]
+        above.tick_params(axis="x", labelbottom=True)
+        above.set_xlabel("predicted step", fontsize=7.5)
     for ax in grid.axes_column[0]:
         ax.set_ylabel("true step", fontsize=7.5)
     for ax in grid.axes_row[-1]:
