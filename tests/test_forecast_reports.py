@@ -101,3 +101,19 @@ def test_the_error_table_ranks_confusions_by_the_share_it_shows_and_leaves_out_n
     matrix[7, 8] = 1.0  # 0.1 %: not worth a place
     cell = error_table({("lack_side_table", "0.3", "hsmm"): matrix}, {task.name: task}, "hsmm").splitlines()[2].split(" | ")[-1]
     assert cell == "5 → 4: 33 %, 2 → 3: 9 % |"
+
+
+def test_reliability_panels_wrap_to_rows_that_fit_a_page():
+    from stagetrack.reports.forecasts import reliability_figure
+    from stagetrack.reports.plots import PAGE_WIDTH
+
+    # Per bin: frames, frames where the step is right, summed confidence.
+    bins = np.array([[10.0, 4.0, 4.5], [30.0, 25.0, 26.0]])
+    conditions = ["0.0", "0.1", "0.2", "0.3", "0.5"]
+    calibration = {("lack_side_table", c, m): bins for c in conditions for m in ("hmm", "hsmm")}
+    figure = reliability_figure(calibration, noise=True, title="t")
+    figure.draw_without_rendering()
+    shown = [ax for ax in figure.axes if ax.get_visible()]
+    assert [ax.get_title() for ax in shown] == [f"noise {c}" for c in conditions]
+    assert len({round(ax.get_position().y0, 3) for ax in shown}) == 2
+    assert figure.get_size_inches()[0] <= PAGE_WIDTH

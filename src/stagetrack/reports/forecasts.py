@@ -35,6 +35,8 @@ FORECAST_COLUMNS = (("step_left_mae_s", "Step left MAE (s)"), ("task_left_mae_s"
 ABLATED = "hsmm"
 #: Reliability bins holding less than this share of the frames are not drawn.
 MIN_BIN_SHARE = 0.002
+# Reliability panels per row, at most: three fit a page.
+RELIABILITY_COLUMNS = 3
 
 
 def forecast_summary(per_trial: pd.DataFrame, calibration: dict[tuple[str, str, str], np.ndarray]) -> pd.DataFrame:
@@ -79,8 +81,13 @@ def reliability_figure(calibration: dict[tuple[str, str, str], np.ndarray], nois
     conditions = list(dict.fromkeys(condition for _, condition, _ in calibration))
     methods = list(dict.fromkeys(method for _, _, method in calibration))
     colours = dict(zip(methods, cycle(colormaps["tab10"].colors)))
-    figure = Figure(figsize=(3.3 * len(conditions) + 0.4, 4.3), layout="constrained")
-    axes = np.atleast_1d(figure.subplots(1, len(conditions), sharey=True))
+    # Three panels a row fit a page (plots.PAGE_WIDTH); more conditions wrap to further rows.
+    n_cols = min(len(conditions), RELIABILITY_COLUMNS)
+    n_rows = -(-len(conditions) // n_cols)
+    figure = Figure(figsize=(2.5 * n_cols + 0.4, 2.75 * n_rows + 0.6), layout="constrained")
+    axes = figure.subplots(n_rows, n_cols, sharex=True, sharey=True, squeeze=False).ravel()
+    for ax in axes[len(conditions):]:
+        ax.set_visible(False)
     for ax, condition in zip(axes, conditions):
         for method in methods:
             counts = [c for (_, cond, m), c in calibration.items() if cond == condition and m == method]
@@ -94,12 +101,15 @@ def reliability_figure(calibration: dict[tuple[str, str, str], np.ndarray], nois
                     label=f"{method}, ECE {expected_calibration_error(pooled):.1f} %")
             ax.scatter(x, y, s=400 * frames[used] / frames.sum(), color=colours[method], alpha=0.5)
         ax.plot([0, 1], [0, 1], linestyle="--", color="grey", linewidth=0.8)
-        ax.set(title=condition_title(condition, noise), xlabel="confidence of the reported step", xlim=(0, 1.02), ylim=(0, 1.02))
-        ax.legend(fontsize=7, loc="upper left")
+        ax.set(xlim=(0, 1.02), ylim=(0, 1.02))
+        ax.set_title(condition_title(condition, noise), fontsize=8.5)
+        ax.legend(fontsize=6.5, loc="upper left")
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("share of those frames where it is right")
-    # Wrapped to the figure's width: one panel holds about 40 characters of a 10 pt title.
-    figure.suptitle(textwrap.fill(title, 40 * len(conditions)), fontsize=10)
+        ax.tick_params(labelsize=7, labelbottom=True)
+    figure.supxlabel("confidence of the reported step", fontsize=8)
+    figure.supylabel("share of those frames where it is right", fontsize=8)
+    # Wrapped to the figure's width: one panel holds about 32 characters of a 10 pt title.
+    figure.suptitle(textwrap.fill(title, 32 * n_cols), fontsize=10)
     return figure
 
 
