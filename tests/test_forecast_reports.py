@@ -117,3 +117,20 @@ def test_reliability_panels_wrap_to_rows_that_fit_a_page():
     assert [ax.get_title() for ax in shown] == [f"noise {c}" for c in conditions]
     assert len({round(ax.get_position().y0, 3) for ax in shown}) == 2
     assert figure.get_size_inches()[0] <= PAGE_WIDTH
+
+
+def test_the_lag_curve_of_four_tasks_and_their_average_wraps_to_two_rows_that_fit_a_page():
+    from stagetrack.reports.forecasts import f1_vs_lag_figure
+    from stagetrack.reports.plots import PAGE_WIDTH
+
+    tasks = ["ha4m_gear_train", "lack_coffee_table", "lack_side_table", "lack_tv_bench"]
+    methods = {"hsmm": 0.0, "hsmm[lag_s=1]": 1.0, "hmm-viterbi": None}
+    summary = pd.DataFrame(
+        [{"task": t, "condition": "0.3", "noise": 0.3, "method": m, "f1": 80.0 + (lag or 0)} for t in tasks for m, lag in methods.items()]
+    )
+    figure = f1_vs_lag_figure(summary, noise=True)
+    figure.draw_without_rendering()
+    shown = [ax for ax in figure.axes if ax.get_visible()]
+    assert [ax.get_title() for ax in shown][-1] == "Average over tasks" and len(shown) == 5
+    assert len({round(ax.get_position().y0, 3) for ax in shown}) == 2
+    assert figure.get_size_inches()[0] <= PAGE_WIDTH

@@ -27,6 +27,7 @@ from matplotlib.figure import Figure
 
 from stagetrack.metrics import expected_calibration_error
 from stagetrack.reports.errors import error_table
+from stagetrack.reports.plots import panel_grid
 from stagetrack.reports.tables import condition_title, method_label, task_title
 from stagetrack.task import Task
 from stagetrack.trackers import parse_method
@@ -35,8 +36,8 @@ FORECAST_COLUMNS = (("step_left_mae_s", "Step left MAE (s)"), ("task_left_mae_s"
 ABLATED = "hsmm"
 #: Reliability bins holding less than this share of the frames are not drawn.
 MIN_BIN_SHARE = 0.002
-# Reliability panels per row, at most: three fit a page.
-RELIABILITY_COLUMNS = 3
+# Panels per row, at most: three fit a page (plots.PAGE_WIDTH).
+PAGE_COLUMNS = 3
 
 
 def forecast_summary(per_trial: pd.DataFrame, calibration: dict[tuple[str, str, str], np.ndarray]) -> pd.DataFrame:
@@ -81,13 +82,7 @@ def reliability_figure(calibration: dict[tuple[str, str, str], np.ndarray], nois
     conditions = list(dict.fromkeys(condition for _, condition, _ in calibration))
     methods = list(dict.fromkeys(method for _, _, method in calibration))
     colours = dict(zip(methods, cycle(colormaps["tab10"].colors)))
-    # Three panels a row fit a page (plots.PAGE_WIDTH); more conditions wrap to further rows.
-    n_cols = min(len(conditions), RELIABILITY_COLUMNS)
-    n_rows = -(-len(conditions) // n_cols)
-    figure = Figure(figsize=(2.5 * n_cols + 0.4, 2.75 * n_rows + 0.6), layout="constrained")
-    axes = figure.subplots(n_rows, n_cols, sharex=True, sharey=True, squeeze=False).ravel()
-    for ax in axes[len(conditions):]:
-        ax.set_visible(False)
+    figure, axes = panel_grid(len(conditions), (2.5, 2.75), PAGE_COLUMNS)
     for ax, condition in zip(axes, conditions):
         for method in methods:
             counts = [c for (_, cond, m), c in calibration.items() if cond == condition and m == method]
@@ -109,7 +104,7 @@ def reliability_figure(calibration: dict[tuple[str, str, str], np.ndarray], nois
     figure.supxlabel("confidence of the reported step", fontsize=8)
     figure.supylabel("share of those frames where it is right", fontsize=8)
     # Wrapped to the figure's width: one panel holds about 32 characters of a 10 pt title.
-    figure.suptitle(textwrap.fill(title, 32 * n_cols), fontsize=10)
+    figure.suptitle(textwrap.fill(title, 32 * min(len(conditions), PAGE_COLUMNS)), fontsize=10)
     return figure
 
 
@@ -140,8 +135,7 @@ def f1_vs_lag_figure(summary: pd.DataFrame, noise: bool) -> Figure:
     panels = [*tasks, "Average"] if len(tasks) > 1 else tasks
     conditions = list(dict.fromkeys(rows.sort_values("noise")["condition"]))
     colours = dict(zip(conditions, cycle(colormaps["viridis"](np.linspace(0, 0.9, len(conditions))))))
-    figure = Figure(figsize=(3.6 * len(panels) + 0.4, 3.6), layout="constrained")
-    axes = np.atleast_1d(figure.subplots(1, len(panels), sharey=True))
+    figure, axes = panel_grid(len(panels), (2.5, 2.75), PAGE_COLUMNS)
     reference = summary[summary["method"] == "hmm-viterbi"]
     for ax, panel in zip(axes, panels):
         chosen = rows if panel == "Average" else rows[rows["task"] == panel]
@@ -152,11 +146,13 @@ def f1_vs_lag_figure(summary: pd.DataFrame, noise: bool) -> Figure:
             viterbi = offline.loc[offline["condition"] == condition, "f1"]
             if len(viterbi):
                 ax.axhline(viterbi.mean(), color=colours[condition], linestyle="--", linewidth=0.8)
-        ax.set(title=task_title(panel) if panel != "Average" else "Average over tasks", xlabel="lag (s)",
-               xticks=sorted(set(lags.values())))
+        ax.set_title(task_title(panel) if panel != "Average" else "Average over tasks", fontsize=8.5)
+        ax.set_xticks(sorted(set(lags.values())))
+        ax.set_xlabel("lag (s)", fontsize=8)
+        ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("F1 (%)  (dashed: hmm-viterbi, offline)")
-    axes[-1].legend(fontsize=7, loc="lower right")
+    figure.supylabel("F1 (%)  (dashed: hmm-viterbi, offline)", fontsize=8)
+    axes[len(panels) - 1].legend(fontsize=6.5, loc="lower right")
     return figure
 
 

@@ -37,6 +37,22 @@ def method_colours(methods: list[str]) -> dict[str, tuple]:
     return dict(zip(methods, cycle(colormaps["tab10"].colors)))
 
 
+def panel_grid(n_panels: int, panel: tuple[float, float], max_columns: int, extra_height: float = 0.6) -> tuple[Figure, list]:
+    """A figure of ``n_panels`` axes of ``panel`` inches (width, height), in rows of at most ``max_columns``.
+
+    The axes share their y range; those past ``n_panels`` in the last row are hidden. The figure
+    uses the constrained layout, with ``extra_height`` inches for titles and a legend.
+    """
+    n_cols = min(n_panels, max_columns)
+    n_rows = -(-n_panels // n_cols)
+    width, height = panel
+    figure = Figure(figsize=(width * n_cols + 0.4, height * n_rows + extra_height), layout="constrained")
+    axes = list(figure.subplots(n_rows, n_cols, squeeze=False, sharey=True).ravel())
+    for ax in axes[n_panels:]:
+        ax.set_visible(False)
+    return figure, axes
+
+
 def f1_vs_noise_figure(summary: pd.DataFrame, noise_seeds: int | None = None) -> Figure:
     """F1 against the noise level, one panel per task, one line per method (offline dashed).
 
@@ -49,10 +65,8 @@ def f1_vs_noise_figure(summary: pd.DataFrame, noise_seeds: int | None = None) ->
         raise ValueError("the summary has no noise-level conditions to plot F1 against")
     tasks = list(dict.fromkeys(noisy["task"]))
     colours = method_colours(list(dict.fromkeys(noisy["method"])))
+    figure, axes = panel_grid(len(tasks), (3.7, 2.9), max_columns=2, extra_height=0.9)
     n_cols = min(len(tasks), 2)
-    n_rows = -(-len(tasks) // n_cols)
-    figure = Figure(figsize=(3.9 * n_cols, 2.9 * n_rows + 0.9), layout="constrained")
-    axes = figure.subplots(n_rows, n_cols, squeeze=False, sharey=True).ravel()
     for ax, task in zip(axes, tasks):
         rows_of_task = noisy[noisy["task"] == task]
         for method, rows in rows_of_task.groupby("method", sort=False):
@@ -68,8 +82,6 @@ def f1_vs_noise_figure(summary: pd.DataFrame, noise_seeds: int | None = None) ->
         ax.set_xlabel("noise level", fontsize=8)
         ax.tick_params(labelsize=SMALL + 0.5)
         ax.grid(alpha=0.3)
-    for ax in axes[len(tasks):]:
-        ax.set_visible(False)
     for ax in axes[::n_cols]:
         ax.set_ylabel("F1 (%)", fontsize=8)
     # One entry per method, also for methods missing from the first task.
