@@ -81,7 +81,10 @@ def readonly(vector: np.ndarray) -> np.ndarray:
         lambda v: v > 0.5,  # one-hot bools
         lambda v: np.stack([v, v], axis=1)[:, 0],  # a strided view
         readonly,
-        lambda v: v.astype(object),  # numba cannot read it: the full check converts it
+        # numba cannot compile for these: the full check converts them.
+        lambda v: v.astype(object),
+        lambda v: v.astype(np.float16),
+        lambda v: v.astype(">f8"),  # big-endian
     ],
 )
 def test_rule_trackers_read_every_vector_the_full_check_accepts_alike(tracker_class, as_vector):
@@ -89,6 +92,18 @@ def test_rule_trackers_read_every_vector_the_full_check_accepts_alike(tracker_cl
     soft = np.eye(TASK.n_actions)[actions] * 0.6 + 0.1
     expected = run(tracker_class(fitted()), actions)
     assert run(tracker_class(fitted()), [as_vector(v) for v in soft]) == expected
+
+
+def test_a_dtype_numba_cannot_compile_for_reaches_it_once_then_is_converted_first(monkeypatch):
+    import stagetrack.trackers.baseline as baseline
+
+    seen = []
+    compiled = baseline.most_probable_action
+    monkeypatch.setattr(baseline, "most_probable_action", lambda v, n: seen.append(v.dtype) or compiled(v, n))
+    soft = np.eye(TASK.n_actions, dtype=np.float16)[[1, 1, 1, 2, 2, 2]]
+    assert run(Baseline(fitted()), list(soft)) == run(Baseline(fitted()), [1, 1, 1, 2, 2, 2])
+    # numba would try (and fail) to compile for float16 on every frame; it is asked once.
+    assert seen.count(np.dtype(np.float16)) == 1 and seen.count(np.dtype(np.float64)) == len(soft) - 1
 
 
 def test_prob_advances_when_time_in_step_reaches_the_mean_at_threshold_one_half():

@@ -44,4 +44,4 @@ def cluster_backend(client: object | None):
         return nullcontext()
     from joblib import parallel_config
 
-    return parallel_config(backend="dask")
+    return parallel_config(backend="dask", client=client)

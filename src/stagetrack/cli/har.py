@@ -18,9 +18,9 @@ from stagetrack.cli.common import (
     TasksOption,
     check_tasks,
     command_line,
-    existing_folder,
     console,
     csv_list,
+    existing_folder,
     output_folder,
     reports_data_errors,
 )

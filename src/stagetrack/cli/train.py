@@ -23,8 +23,8 @@ from stagetrack.cli.common import (
     note,
     real_task_name,
     reports_data_errors,
-    synthetic_note,
     setting_origin,
+    synthetic_note,
 )
 
 

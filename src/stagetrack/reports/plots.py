@@ -66,7 +66,6 @@ def f1_vs_noise_figure(summary: pd.DataFrame, noise_seeds: int | None = None) ->
     tasks = list(dict.fromkeys(noisy["task"]))
     colours = method_colours(list(dict.fromkeys(noisy["method"])))
     figure, axes = panel_grid(len(tasks), (3.7, 2.9), max_columns=2, extra_height=0.9)
-    n_cols = min(len(tasks), 2)
     for ax, task in zip(axes, tasks):
         rows_of_task = noisy[noisy["task"] == task]
         for method, rows in rows_of_task.groupby("method", sort=False):
@@ -82,8 +81,9 @@ def f1_vs_noise_figure(summary: pd.DataFrame, noise_seeds: int | None = None) ->
         ax.set_xlabel("noise level", fontsize=8)
         ax.tick_params(labelsize=SMALL + 0.5)
         ax.grid(alpha=0.3)
-    for ax in axes[::n_cols]:
-        ax.set_ylabel("F1 (%)", fontsize=8)
+    for ax in axes:
+        if ax.get_subplotspec().is_first_col():
+            ax.set_ylabel("F1 (%)", fontsize=8)
     # One entry per method, also for methods missing from the first task.
     legend = {label: handle for ax in axes for handle, label in zip(*ax.get_legend_handles_labels())}
     figure.legend(

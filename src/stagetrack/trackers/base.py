@@ -136,9 +136,9 @@ class Tracker(ABC):
         """Take the next frame's observation, set ``step_`` and return the current step index.
 
         A hard observation must be an action index of the task, a soft one a vector of
-        ``n_actions`` values without NaN (an array, list or tuple); anything else raises a
-        :class:`DataError`. Trackers that weigh every value also refuse what would mislead them
-        (infinities; for ``hsmm``, negative values); the rule trackers read only the top action.
+        ``n_actions`` finite values (an array, list or tuple); anything else raises a
+        :class:`DataError`. ``hsmm`` also refuses negative values; the rule trackers read only the
+        top action.
         """
 
     def estimate(self) -> Estimate:

@@ -11,13 +11,12 @@ from __future__ import annotations
 from operator import index
 
 import numpy as np
-from numba.core.errors import NumbaError
 from scipy.stats import norm
 
 from stagetrack.durations import FittedTask
 from stagetrack.errors import PROBABILITY, check_ranges
 from stagetrack.trackers.base import Observation, Tracker
-from stagetrack.trackers.soft_action import most_probable_action
+from stagetrack.trackers.soft_action import COMPILED_DTYPES, most_probable_action
 
 # The rules only ask whether the last three observations agree, so a run is counted up to three.
 CONFIRMING_FRAMES = 3
@@ -59,7 +58,11 @@ class _RuleTracker(Tracker):
         elif type(observation) is NDARRAY:
             try:
                 action = most_probable_action(observation, self._n_actions)
-            except (ValueError, NumbaError):  # a wrong size, a NaN or an infinity; or a dtype numba cannot read
+            except ValueError:  # a wrong size, a NaN or an infinity
+                action = _action_of(self._checked(observation))
+            except Exception:  # noqa: BLE001 - a dtype numba cannot compile for (float16, big-endian, object)
+                # numba would try again on every frame: from now on this tracker converts such vectors first.
+                self._observe = self._observe_converting
                 action = _action_of(self._checked(observation))
         else:  # a list, a numpy int, ...: never passed to numba, which would compile for it
             action = _action_of(self._checked(observation))
@@ -69,6 +72,15 @@ class _RuleTracker(Tracker):
             self.last_action_ = action
             self.run_length_ = 1
         return action
+
+    def _observe_converting(self, observation: Observation) -> int:
+        """``_observe`` once a dtype numba cannot compile for was seen: such a vector is checked into float64 first.
+
+        Only a tracker fed such a dtype pays the test of every vector's dtype (about 30 ns a frame).
+        """
+        if type(observation) is NDARRAY and observation.dtype not in COMPILED_DTYPES:
+            observation = self._checked(observation)
+        return type(self)._observe(self, observation)
 
     def _confirmed(self, action: int) -> bool:
         """True when the last three observations all equal ``action``."""
