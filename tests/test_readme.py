@@ -103,7 +103,8 @@ def test_prose_quotes_only_numbers_of_the_generated_tables():
     tables = "".join(m.group("body") for m in _regions())
     prose = re.sub(r"```.*?```", "", readme_tables.REGION.sub("", text), flags=re.S)
     prose = re.sub(r"`[^`\n]*`|^\|.*$|Python [≥ ]*\d+\.\d+", "", prose, flags=re.M)
-    cited = [(m.start(), m.group()) for m in re.finditer(r"(?<![\w.])\d+\.\d+(?![\w.])", prose)]
+    # A number may end a sentence ("56.4."), but is not one part of a version or a longer number.
+    cited = [(m.start(), m.group()) for m in re.finditer(r"(?<![\w.])\d+\.\d+(?!\w|\.\d)", prose)]
     ours = [number for start, number in cited if not re.search(r"paper [\d.\s/%]*$", prose[:start])]
     assert ours, "the prose cites none of the tables' figures"
     unknown = [number for number in ours if not re.search(rf"(?<![\d.]){re.escape(number)}(?!\d)", tables)]
