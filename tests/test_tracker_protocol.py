@@ -197,6 +197,8 @@ class TensorLike:
         (np.full((4, 1), 0.25), r"observation is a vector of shape \(4, 1\)"),
         (np.full((4, 2), 0.125), r"observation is a vector of shape \(4, 2\)"),
         ("a", r"observation is str, expected an action index"),
+        (np.array([0.5, "x", 0.2, 0.3], dtype=object), r"soft observation holds values that are not numbers"),
+        ([0.5, None, 0.2, 0.3], r"soft observation holds NaN"),  # None reads as NaN
         (True, r"observation is bool"),
         (TensorLike(), r"observation is TensorLike, expected an action index"),
     ],

@@ -36,6 +36,8 @@ if TYPE_CHECKING:
     from stagetrack.observations import InputSource
 
 Observation = Union[int, np.integer, np.ndarray]
+# The dtype kinds a soft vector's fast path takes (bool, integers, floats); others (object, complex) take the full check.
+NUMERIC_KINDS = "biuf"
 
 
 @dataclass(frozen=True)
@@ -250,6 +252,7 @@ class Tracker(ABC):
         if (
             type(observation) is np.ndarray
             and observation.shape == self._soft_shape
+            and observation.dtype.kind in NUMERIC_KINDS
             and (not nan_check or math.isfinite(observation.dot(observation)))
         ):
             return observation
@@ -269,14 +272,20 @@ class Tracker(ABC):
                 f"{self.name}: observation {int(observation)} is not an action index of task "
                 f"{self.task.name!r} (expected 0..{n - 1}; map dataset class ids with Task.action_index)"
             ) from None
-        vector = np.asarray(observation, dtype=np.float64) if isinstance(observation, (list, tuple, np.ndarray)) else None
+        try:
+            vector = np.asarray(observation, dtype=np.float64) if isinstance(observation, (list, tuple, np.ndarray)) else None
+        except (TypeError, ValueError):
+            raise DataError(
+                f"{self.name}: soft observation holds values that are not numbers: {observation!r}"
+            ) from None
         if vector is None or vector.shape != (n,):
             shape = "a vector of shape " + str(vector.shape) if vector is not None else type(observation).__name__
             raise DataError(
                 f"{self.name}: observation is {shape}, expected an action index 0..{n - 1} or "
                 f"{n} probabilities (task {self.task.name!r})"
             ) from None
-        if not math.isfinite(vector.dot(vector)):
+        # Every value, not their dot product, which overflows for values near 1e200.
+        if not np.isfinite(vector).all():
             raise DataError(
                 f"{self.name}: soft observation holds NaN or infinite values: {vector.tolist()}"
             ) from None
