@@ -60,6 +60,34 @@ def non_negative(value: Optional[float]) -> Optional[float]:
     return value
 
 
+def noise_level(value: Optional[float]) -> Optional[float]:
+    """Typer callback: the value, if it is a noise level in [0, 1] (None passes)."""
+    if value is not None and not 0.0 <= value <= 1.0:
+        raise typer.BadParameter(f"must be a noise level in [0, 1] (got {value:g})")
+    return value
+
+
+def synthetic_task(value: Optional[str]) -> Optional[str]:
+    """Typer callback: the value, if a built-in task has a synthetic profile of that name (None passes)."""
+    from stagetrack.datasets.synthetic import builtin_profiles
+
+    if value is not None and value not in (profiles := builtin_profiles()):
+        raise typer.BadParameter(f"no synthetic profile for task {value!r}: expected one of {', '.join(sorted(profiles))}")
+    return value
+
+
+def tracker_method(value: Optional[str]) -> Optional[str]:
+    """Typer callback: the value, if it names a tracker method, with valid parameters if any (None passes)."""
+    from stagetrack.trackers import parse_method
+
+    if value is not None:
+        try:
+            parse_method(value)
+        except DataError as error:
+            raise typer.BadParameter(str(error)) from None
+    return value
+
+
 def accepted_by(model: type[BaseModel], field: str, parse: Callable[[Any], Any] = lambda v: v) -> Callable:
     """Typer callback: the value, if ``model``'s ``field`` accepts it (``parse``d first; None passes).
 
@@ -94,7 +122,7 @@ ModeOption = Annotated[Optional[str], typer.Option(
 ScoutingOption = Annotated[Optional[bool], typer.Option(
     "--scouting/--no-scouting", help="multicast scouting for peers", show_default=_flag_default(ZenohSettings, "scouting", "scouting"))]
 MethodOption = Annotated[Optional[str], typer.Option(
-    "--method", help="tracker method", show_default=_default(TrackerSpec, "method"))]
+    "--method", help="tracker method", show_default=_default(TrackerSpec, "method"), callback=tracker_method)]
 TaskOption = Annotated[Optional[str], typer.Option(
     "--task", help="built-in task or task file", show_default="the fitted file's")]
 FittedOption = Annotated[Optional[Path], typer.Option(
@@ -212,9 +240,10 @@ def replay(
     soft: Annotated[bool, typer.Option("--soft/--top1", help="replay probability vectors instead of top-1", show_default="--top1")] = False,
     noise: Annotated[Optional[float], typer.Option(
         "--noise", help="simulated input at this noise level instead of a recognizer's",
-        show_default=f"none; {SYNTHETIC_NOISE:g} with --synthetic")] = None,
+        show_default=f"none; {SYNTHETIC_NOISE:g} with --synthetic", callback=noise_level)] = None,
     synthetic: Annotated[Optional[str], typer.Option(
-        "--synthetic", help="replay a synthetic trial of this built-in task", show_default="none")] = None,
+        "--synthetic", help="replay a synthetic trial of this built-in task", show_default="none",
+        callback=synthetic_task)] = None,
     seed: Annotated[int, typer.Option("--seed", help="seed of the synthetic trial", min=0)] = 0,
     speed: Annotated[float, typer.Option("--speed", help="× real time; 0: as fast as possible", callback=non_negative)] = 1.0,
     with_service: Annotated[bool, typer.Option(
