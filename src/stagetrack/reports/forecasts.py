@@ -94,11 +94,12 @@ def reliability_figure(calibration: dict[tuple[str, str, str], np.ndarray], nois
             x, y = confidence[used] / frames[used], correct[used] / frames[used]
             ax.plot(x, y, color=colours[method], linewidth=1, marker="o", markersize=2,
                     label=f"{method}, ECE {expected_calibration_error(pooled):.1f} %")
-            ax.scatter(x, y, s=400 * frames[used] / frames.sum(), color=colours[method], alpha=0.5)
+            # Not clipped: a bin at confidence 1 would show half its marker.
+            ax.scatter(x, y, s=400 * frames[used] / frames.sum(), color=colours[method], alpha=0.5, clip_on=False)
         ax.plot([0, 1], [0, 1], linestyle="--", color="grey", linewidth=0.8)
         ax.set(xlim=(0, 1.02), ylim=(0, 1.02))
         ax.set_title(condition_title(condition, noise), fontsize=8.5)
-        ax.legend(fontsize=6.5, loc="upper left")
+        ax.legend(fontsize=6.5, loc="best")
         ax.grid(alpha=0.3)
         ax.tick_params(labelsize=7, labelbottom=True)
     figure.supxlabel("confidence of the reported step", fontsize=8)
