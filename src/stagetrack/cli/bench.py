@@ -51,8 +51,8 @@ HarDataOption = Annotated[
 ]
 
 
-def _bench(kind: str, config_file: Optional[Path], folder: "DataFolder | None" = None, **options) -> Path:
-    """Run one benchmark from the command line's options and write its run folder; ``folder``: the data, already opened."""
+def _bench(kind: str, config_file: Optional[Path], data_folder: "DataFolder | None" = None, **options) -> Path:
+    """Run one benchmark from the command line's options and write its run folder; ``data_folder``: the data, already opened."""
     from stagetrack.config import load_config
     from stagetrack.experiments import run_benchmark
     from stagetrack.progress import Progress
@@ -68,7 +68,7 @@ def _bench(kind: str, config_file: Optional[Path], folder: "DataFolder | None" =
     models_folder(config, origin)
     if config.data is None and kind == "noise":
         synthetic_note(config.synthetic_trials)
-    result = run_benchmark(config, folder=folder)
+    result = run_benchmark(config, folder=data_folder)
     with Progress(console) as progress:
         folder = write_run(result, config, command_line(), started, progress)
     for line in result.notes:
@@ -163,15 +163,15 @@ def reproduce(
 
     # One models folder for both runs: the networks trained for the noise run serve the HAR run;
     # one opened data folder too.
-    folder = open_data(data) if data is not None else None
-    common = dict(data=data, folder=folder, split_seeds=split_seeds, methods=csv_list(methods), n_jobs=jobs, models_dir=models)
+    data_folder = open_data(data) if data is not None else None
+    common = dict(data=data, data_folder=data_folder, split_seeds=split_seeds, methods=csv_list(methods), n_jobs=jobs, models_dir=models)
     _bench("noise", config, out=out / ("noise" if data is not None else "synthetic-noise"), **common)
     if data is None:
         note(
             "HAR benchmark: not run, synthetic trials have no recognizer outputs; "
             "`stagetrack reproduce --data DIR` runs it on IKEA ASM with DIR/ikea_asm/predictions/stgcn.json."
         )
-    elif "stgcn" in folder.recognizer_names():
+    elif "stgcn" in data_folder.recognizer_names():
         _bench("har", config, out=out / "har-stgcn", predictions="stgcn", **common)
     else:
         note(f"HAR benchmark: not run, {data} holds no stgcn outputs (predictions/stgcn.json).")

@@ -40,6 +40,20 @@ def existing_folder(path: Optional[Path]) -> Optional[Path]:
     return path
 
 
+def checked_by(check: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    """A Typer callback: the value, if ``check`` takes it (None passes); ``check``'s DataError, as the flag's error."""
+
+    def callback(value: Any) -> Any:
+        if value is not None:
+            try:
+                check(value)
+            except DataError as error:
+                raise BadParameter(str(error)) from None
+        return value
+
+    return callback
+
+
 def split_kind(value: Optional[str]) -> Optional[str]:
     """Typer callback: the value, if it names a kind of split (None passes)."""
     kinds = get_args(SplitKind)

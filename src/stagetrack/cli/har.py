@@ -17,6 +17,7 @@ from stagetrack.cli.common import (
     SplitOption,
     TasksOption,
     check_tasks,
+    checked_by,
     command_line,
     console,
     csv_list,
@@ -30,17 +31,15 @@ har_app = typer.Typer(no_args_is_help=True, help="The ST-GCN recognizer: skeleto
 DataDirOption = Annotated[Path, typer.Option("--data", help="dataset folder", callback=existing_folder)]
 
 
-def layout_name(name: str) -> str:
-    """Typer callback: the name, if it is a built-in skeleton layout."""
-    from stagetrack.skeletons.layouts import LAYOUTS
+def _layout(name: str):
+    """The built-in skeleton layout ``name`` (the skeletons are imported when a command runs, not at start-up)."""
+    from stagetrack.skeletons import get_layout
 
-    if name not in LAYOUTS:
-        raise typer.BadParameter(f"unknown skeleton layout {name!r}: expected one of {', '.join(LAYOUTS)}")
-    return name
+    return get_layout(name)
 
 
 LayoutOption = Annotated[
-    str, typer.Option("--layout", help="skeleton layout (see `stagetrack har layouts`)", callback=layout_name)
+    str, typer.Option("--layout", help="skeleton layout (see `stagetrack har layouts`)", callback=checked_by(_layout))
 ]
 ParamOption = Annotated[
     Optional[list[str]],

@@ -17,10 +17,10 @@ from typing import Annotated, Any, Callable, Optional
 import typer
 from pydantic import BaseModel, ValidationError
 
-from stagetrack.cli.common import csv_list, existing_folder, note, reports_data_errors
+from stagetrack.cli.common import checked_by, csv_list, existing_folder, note, reports_data_errors
 from stagetrack.errors import DataError
 from stagetrack.live.config import ServeConfig, TrackerSpec, ZenohSettings, endpoint_port
-from stagetrack.live.replay import DEFAULT_RECOGNIZER, SYNTHETIC_NOISE
+from stagetrack.live.replay import DEFAULT_RECOGNIZER, SYNTHETIC_NOISE, synthetic_profile
 from stagetrack.live.schema import STATION_PATTERN, state_key, station_of
 
 
@@ -67,25 +67,11 @@ def noise_level(value: Optional[float]) -> Optional[float]:
     return value
 
 
-def synthetic_task(value: Optional[str]) -> Optional[str]:
-    """Typer callback: the value, if a built-in task has a synthetic profile of that name (None passes)."""
-    from stagetrack.datasets.synthetic import builtin_profiles
-
-    if value is not None and value not in (profiles := builtin_profiles()):
-        raise typer.BadParameter(f"no synthetic profile for task {value!r}: expected one of {', '.join(sorted(profiles))}")
-    return value
-
-
-def tracker_method(value: Optional[str]) -> Optional[str]:
-    """Typer callback: the value, if it names a tracker method, with valid parameters if any (None passes)."""
+def _method(value: str) -> tuple[str, dict]:
+    """The tracker method ``value`` names, and its parameters (the trackers are imported when a command runs)."""
     from stagetrack.trackers import parse_method
 
-    if value is not None:
-        try:
-            parse_method(value)
-        except DataError as error:
-            raise typer.BadParameter(str(error)) from None
-    return value
+    return parse_method(value)
 
 
 def accepted_by(model: type[BaseModel], field: str, parse: Callable[[Any], Any] = lambda v: v) -> Callable:
@@ -122,7 +108,7 @@ ModeOption = Annotated[Optional[str], typer.Option(
 ScoutingOption = Annotated[Optional[bool], typer.Option(
     "--scouting/--no-scouting", help="multicast scouting for peers", show_default=_flag_default(ZenohSettings, "scouting", "scouting"))]
 MethodOption = Annotated[Optional[str], typer.Option(
-    "--method", help="tracker method", show_default=_default(TrackerSpec, "method"), callback=tracker_method)]
+    "--method", help="tracker method", show_default=_default(TrackerSpec, "method"), callback=checked_by(_method))]
 TaskOption = Annotated[Optional[str], typer.Option(
     "--task", help="built-in task or task file", show_default="the fitted file's")]
 FittedOption = Annotated[Optional[Path], typer.Option(
@@ -243,7 +229,7 @@ def replay(
         show_default=f"none; {SYNTHETIC_NOISE:g} with --synthetic", callback=noise_level)] = None,
     synthetic: Annotated[Optional[str], typer.Option(
         "--synthetic", help="replay a synthetic trial of this built-in task", show_default="none",
-        callback=synthetic_task)] = None,
+        callback=checked_by(synthetic_profile))] = None,
     seed: Annotated[int, typer.Option("--seed", help="seed of the synthetic trial", min=0)] = 0,
     speed: Annotated[float, typer.Option("--speed", help="× real time; 0: as fast as possible", callback=non_negative)] = 1.0,
     with_service: Annotated[bool, typer.Option(

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from stagetrack.datasets import open_data
-from stagetrack.datasets.synthetic import SYNTHETIC_PREFIX, builtin_profiles, synthetic_trials
+from stagetrack.datasets.synthetic import SYNTHETIC_PREFIX, SyntheticProfile, builtin_profiles, synthetic_trials
 from stagetrack.errors import DataError
 from stagetrack.live.schema import ObsMessage, obs_key
 from stagetrack.observations import SimulatedNoise
@@ -73,12 +73,17 @@ def recorded_trial(data: Path, trial_name: str, predictions: str | None, soft: b
     return Recording(trial, outputs.observations(trial), f"recognizer {outputs.label}")
 
 
-def synthetic_recording(task: str, seed: int = 0, noise: float = SYNTHETIC_NOISE) -> Recording:
-    """A synthetic trial of a built-in task (labelled ``synthetic/...``) with simulated input at ``noise``."""
+def synthetic_profile(task: str) -> SyntheticProfile:
+    """The synthetic profile of built-in task ``task``; a DataError naming the tasks that have one."""
     profiles = builtin_profiles()
     if task not in profiles:
         raise DataError(f"no synthetic profile for task {task!r}: expected one of {', '.join(sorted(profiles))}")
-    trial = synthetic_trials(profiles[task], 1, seed)[0]
+    return profiles[task]
+
+
+def synthetic_recording(task: str, seed: int = 0, noise: float = SYNTHETIC_NOISE) -> Recording:
+    """A synthetic trial of a built-in task (labelled ``synthetic/...``) with simulated input at ``noise``."""
+    trial = synthetic_trials(synthetic_profile(task), 1, seed)[0]
     return Recording(trial, SimulatedNoise(noise, seed).observations(trial), f"synthetic trial, simulated input, noise {noise}")
 
 

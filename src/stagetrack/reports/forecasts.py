@@ -27,7 +27,7 @@ from matplotlib.figure import Figure
 
 from stagetrack.metrics import expected_calibration_error
 from stagetrack.reports.errors import error_table
-from stagetrack.reports.plots import panel_grid
+from stagetrack.reports.plots import PAGE_COLUMNS, panel_grid
 from stagetrack.reports.tables import condition_title, method_label, task_title
 from stagetrack.task import Task
 from stagetrack.trackers import parse_method
@@ -36,8 +36,6 @@ FORECAST_COLUMNS = (("step_left_mae_s", "Step left MAE (s)"), ("task_left_mae_s"
 ABLATED = "hsmm"
 #: Reliability bins holding less than this share of the frames are not drawn.
 MIN_BIN_SHARE = 0.002
-# Panels per row, at most: three fit a page (plots.PAGE_WIDTH).
-PAGE_COLUMNS = 3
 
 
 def forecast_summary(per_trial: pd.DataFrame, calibration: dict[tuple[str, str, str], np.ndarray]) -> pd.DataFrame:
@@ -105,7 +103,7 @@ def reliability_figure(calibration: dict[tuple[str, str, str], np.ndarray], nois
     figure.supxlabel("confidence of the reported step", fontsize=8)
     figure.supylabel("share of those frames where it is right", fontsize=8)
     # Wrapped to the figure's width: one panel holds about 32 characters of a 10 pt title.
-    figure.suptitle(textwrap.fill(title, 32 * min(len(conditions), PAGE_COLUMNS)), fontsize=10)
+    figure.suptitle(textwrap.fill(title, 32 * axes[0].get_gridspec().ncols), fontsize=10)
     return figure
 
 

@@ -26,8 +26,8 @@ DPI = 150
 SMALL = 7
 #: Width of a page-wide figure (inches).
 PAGE_WIDTH = 8.0
-#: Confusion matrices per row of a grid, at most.
-CONFUSION_COLUMNS = 3
+#: Panels per row of a grid, at most: three fit a page.
+PAGE_COLUMNS = 3
 #: Most methods an example-trial figure draws in one column of panels.
 ONE_COLUMN_METHODS = 4
 
@@ -123,7 +123,7 @@ def confusion_figure(confusions: dict[str, np.ndarray], task: Task, title: str) 
     # fit a page, three at most.
     panel = max(1.4, 0.115 * task.n_steps)
     fitting = int((PAGE_WIDTH - left - 0.9) // (panel + 0.12))
-    n_cols = max(1, min(len(confusions), CONFUSION_COLUMNS, fitting))
+    n_cols = max(1, min(len(confusions), PAGE_COLUMNS, fitting))
     n_rows = -(-len(confusions) // n_cols)
     width = panel * n_cols + left + 0.9
     figure = Figure(figsize=(width, panel * n_rows + 0.35 * n_rows + 0.8))
